@@ -1,0 +1,272 @@
+//! Command-line types (clap derive) and their conversion into library
+//! options. No logic lives here: `main` calls the library with what these
+//! types hold.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use umbmark::{
+    pipeline::CalibrateOptions,
+    read::SelectOptions,
+    simulate::SimConfig,
+};
+
+/// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
+#[derive(Debug, Parser)]
+#[command(name = "umbmark", version, about, long_about = None)]
+pub struct Cli {
+    /// More diagnostics on stderr (-v, -vv).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Only errors on stderr.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Find the cw/ccw laps, compute the UMBmark figures and the corrections.
+    Calibrate(CalibrateArgs),
+    /// Show what an MCAP file holds and which channels umbmark would use.
+    Info(InfoArgs),
+    /// Simulate a robot driving the UMBmark square; write an MCAP recording.
+    Simulate(SimulateArgs),
+}
+
+/// Which channels and parameters to use.
+#[derive(Debug, Args)]
+pub struct InputArgs {
+    /// TOML file with robot parameters; its keys override the recording's
+    /// `umbmark.robot` metadata record.
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// Topic of the wheel-encoder channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub encoders: Option<String>,
+    /// Topic of the ground-truth channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub ground_truth: Option<String>,
+}
+
+/// `umbmark calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Recordings (MCAP files); each is calibrated on its own.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Recordings of bump runs (extended UMBmark), compared with each input's bump-free runs.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub bumps: Vec<PathBuf>,
+    /// Output folder; each run writes `<out>/<input stem>/report.json`.
+    #[arg(long, value_name = "DIR", default_value = "umbmark-out")]
+    pub out: PathBuf,
+    /// Longest gap in the ground truth to interpolate across, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
+    pub max_ground_truth_gap_s: f64,
+    #[command(flatten)]
+    pub input: InputArgs,
+}
+
+impl From<&CalibrateArgs> for CalibrateOptions {
+    fn from(args: &CalibrateArgs) -> Self {
+        Self {
+            robot_file: args.input.robot.clone(),
+            select: SelectOptions::from(&args.input),
+            max_ground_truth_gap_s: args.max_ground_truth_gap_s,
+            ..Self::default()
+        }
+    }
+}
+
+impl From<&InputArgs> for SelectOptions {
+    fn from(args: &InputArgs) -> Self {
+        Self {
+            encoders_topic: args.encoders.clone(),
+            ground_truth_topic: args.ground_truth.clone(),
+        }
+    }
+}
+
+/// `umbmark info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// MCAP files.
+    #[arg(required = true, value_name = "FILE")]
+    pub files: Vec<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Topic of the wheel-encoder channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub encoders: Option<String>,
+    /// Topic of the ground-truth channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub ground_truth: Option<String>,
+}
+
+impl From<&InfoArgs> for SelectOptions {
+    fn from(args: &InfoArgs) -> Self {
+        Self {
+            encoders_topic: args.encoders.clone(),
+            ground_truth_topic: args.ground_truth.clone(),
+        }
+    }
+}
+
+/// `umbmark simulate`: flags override the `--config` TOML file, which
+/// overrides the defaults.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Output MCAP file.
+    #[arg(short, long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// TOML file with any of the simulator's parameters (same names as the flags, with _).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Laps to drive, e.g. `5cw,5ccw` or `5cw+bumps,5ccw+bumps`.
+    #[arg(long)]
+    pub laps: Option<String>,
+    /// True E_d = D_R / D_L.
+    #[arg(long)]
+    pub e_d: Option<f64>,
+    /// True E_b = b_actual / b_nominal.
+    #[arg(long)]
+    pub e_b: Option<f64>,
+    /// True E_s = mean diameter / nominal diameter.
+    #[arg(long)]
+    pub e_s: Option<f64>,
+    /// Nominal wheelbase, m.
+    #[arg(long)]
+    pub wheelbase_m: Option<f64>,
+    /// Nominal wheel diameter, m.
+    #[arg(long)]
+    pub wheel_diameter_m: Option<f64>,
+    /// Encoder counts per wheel revolution.
+    #[arg(long)]
+    pub ticks_per_rev: Option<f64>,
+    /// Side of the square, m.
+    #[arg(long)]
+    pub square_side_m: Option<f64>,
+    /// Counter width in bits (counts wrap).
+    #[arg(long)]
+    pub counter_bits: Option<u32>,
+    /// Encoder count at the start.
+    #[arg(long, allow_negative_numbers = true)]
+    pub initial_ticks: Option<i64>,
+    /// Cruise speed on the legs, m/s.
+    #[arg(long)]
+    pub speed_mps: Option<f64>,
+    /// Turn rate at the corners, deg/s.
+    #[arg(long)]
+    pub turn_rate_dps: Option<f64>,
+    /// Wheel acceleration, m/s^2.
+    #[arg(long)]
+    pub accel_mps2: Option<f64>,
+    /// Encoder rate, Hz.
+    #[arg(long)]
+    pub encoder_hz: Option<f64>,
+    /// Ground-truth rate, Hz.
+    #[arg(long)]
+    pub ground_truth_hz: Option<f64>,
+    /// Ground-truth position noise (standard deviation), m.
+    #[arg(long)]
+    pub ground_truth_noise_m: Option<f64>,
+    /// Ground-truth heading noise (standard deviation), rad.
+    #[arg(long)]
+    pub ground_truth_noise_rad: Option<f64>,
+    /// Relative slip of each wheel per leg (standard deviation).
+    #[arg(long)]
+    pub slip_per_leg: Option<f64>,
+    /// Relative slip of each wheel per turn (standard deviation).
+    #[arg(long)]
+    pub slip_per_turn: Option<f64>,
+    /// Ground progress lost at each bump, m.
+    #[arg(long)]
+    pub bump_loss_m: Option<f64>,
+    /// Pause before and after each corner turn, s.
+    #[arg(long)]
+    pub corner_pause_s: Option<f64>,
+    /// Rest after each lap, s.
+    #[arg(long)]
+    pub lap_pause_s: Option<f64>,
+    /// Carry the robot back to the start between laps.
+    #[arg(long)]
+    pub carry_back: bool,
+    /// Random seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl SimulateArgs {
+    /// Applies the flags given on top of `config`.
+    pub fn apply(&self, config: &mut SimConfig) {
+        macro_rules! set {
+            ($($field:ident),*) => {$(
+                if let Some(value) = &self.$field {
+                    config.$field = value.clone();
+                }
+            )*};
+        }
+        set!(
+            laps, e_d, e_b, e_s, wheelbase_m, wheel_diameter_m, ticks_per_rev, square_side_m,
+            initial_ticks, speed_mps, turn_rate_dps, accel_mps2, encoder_hz, ground_truth_hz,
+            ground_truth_noise_m, ground_truth_noise_rad, slip_per_leg, slip_per_turn,
+            bump_loss_m, corner_pause_s, lap_pause_s, seed
+        );
+        if self.counter_bits.is_some() {
+            config.counter_bits = self.counter_bits;
+        }
+        if self.carry_back {
+            config.carry_back = true;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_calibrate() {
+        let cli = Cli::try_parse_from([
+            "umbmark", "calibrate", "a.mcap", "b.mcap", "--robot", "r.toml", "--encoders", "/enc",
+            "--bumps", "c.mcap", "--out", "o",
+        ])
+        .unwrap();
+        let Command::Calibrate(args) = cli.command else { panic!("not calibrate") };
+        assert_eq!(args.inputs.len(), 2);
+        assert_eq!(args.bumps, vec![PathBuf::from("c.mcap")]);
+        let options = CalibrateOptions::from(&args);
+        assert_eq!(options.select.encoders_topic.as_deref(), Some("/enc"));
+        assert_eq!(options.robot_file, Some(PathBuf::from("r.toml")));
+        assert!(Cli::try_parse_from(["umbmark", "calibrate"]).is_err());
+    }
+
+    #[test]
+    fn parses_info() {
+        let cli = Cli::try_parse_from(["umbmark", "-v", "info", "a.mcap", "--json"]).unwrap();
+        assert_eq!(cli.verbose, 1);
+        let Command::Info(args) = cli.command else { panic!("not info") };
+        assert!(args.json);
+    }
+
+    #[test]
+    fn parses_simulate_and_applies_flags_over_the_config() {
+        let cli = Cli::try_parse_from([
+            "umbmark", "simulate", "-o", "x.mcap", "--e-d", "1.001", "--laps", "cw", "--carry-back",
+            "--initial-ticks", "-5",
+        ])
+        .unwrap();
+        let Command::Simulate(args) = cli.command else { panic!("not simulate") };
+        let mut config = SimConfig { e_b: 1.01, ..SimConfig::default() };
+        args.apply(&mut config);
+        assert_eq!((config.e_d, config.e_b, config.laps.as_str()), (1.001, 1.01, "cw"));
+        assert!(config.carry_back);
+        assert_eq!(config.initial_ticks, -5);
+    }
+}

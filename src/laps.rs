@@ -1,0 +1,455 @@
+//! Stage `laps`: finds the cw and ccw square laps in a stream of encoder
+//! samples, and says why every other stretch of motion was skipped.
+//!
+//! In: [`EncoderSample`]s in time order, the nominal [`OdometryParams`] and
+//! the side L (when known). Out: [`LapWindow`]s (start, end, direction, the
+//! lap's encoder samples) and [`Skipped`] stretches with their reason.
+//!
+//! A lap is the motion between two rests of the robot that the odometry sees
+//! as four legs of about L, each followed by a turn of about 90 deg, all
+//! turns the same way, ending near where it started. Rests inside a lap (at
+//! the corners) do not split it: the motion between rests is collected until
+//! it forms a lap, and when it cannot become one the oldest movement is
+//! given up as skipped and the rest is tried again. The segmenter keeps only
+//! the samples of the lap it is assembling.
+
+use std::collections::VecDeque;
+
+use crate::{
+    odometry::OdometryParams,
+    samples::EncoderSample,
+    umbmark::Direction,
+};
+
+/// Tolerances of the segmentation.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LapOptions {
+    /// Shortest stillness that counts as a rest, s.
+    pub min_rest_s: f64,
+    /// Wheel speed below which a wheel counts as still, m/s.
+    pub still_speed_mps: f64,
+    /// Largest deviation of a corner from 90 deg, deg.
+    pub turn_tolerance_deg: f64,
+    /// Largest deviation of a leg from L, as a share of L.
+    pub leg_tolerance: f64,
+    /// Largest distance between a lap's odometric start and end, as a share of L.
+    pub closure_tolerance: f64,
+    /// Motion below this (m of travel, or deg of turn) merges into its neighbours.
+    pub min_primitive_share: f64,
+}
+
+impl Default for LapOptions {
+    fn default() -> Self {
+        Self {
+            min_rest_s: 0.3,
+            still_speed_mps: 0.005,
+            turn_tolerance_deg: 20.0,
+            leg_tolerance: 0.2,
+            closure_tolerance: 0.2,
+            min_primitive_share: 0.05,
+        }
+    }
+}
+
+/// A lap found in the stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LapWindow {
+    /// Time the robot started moving, ns.
+    pub start_time_ns: i64,
+    /// Time the robot came to rest after the last turn, ns.
+    pub end_time_ns: i64,
+    /// The lap's direction.
+    pub direction: Direction,
+    /// Length of each leg as the nominal odometry saw it, m.
+    pub legs_m: [f64; 4],
+    /// Each corner's turn as the nominal odometry saw it, rad.
+    pub turns_rad: [f64; 4],
+    /// The encoder samples from start to end, both included.
+    pub encoders: Vec<EncoderSample>,
+}
+
+/// A stretch of motion that is not a lap.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Skipped {
+    /// Start of the stretch, ns.
+    pub start_time_ns: i64,
+    /// End of the stretch, ns.
+    pub end_time_ns: i64,
+    /// Why it is not a lap.
+    pub reason: String,
+}
+
+/// What the segmenter found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Found {
+    /// A lap.
+    Lap(LapWindow),
+    /// A stretch that is not one.
+    Skipped(Skipped),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Leg,
+    Turn,
+}
+
+/// A run of intervals of one kind of motion.
+#[derive(Debug, Clone, Copy)]
+struct Primitive {
+    kind: Kind,
+    distance_m: f64,
+    turn_rad: f64,
+}
+
+/// The motion between two rests.
+#[derive(Debug, Clone)]
+struct Movement {
+    samples: Vec<EncoderSample>,
+    primitives: Vec<Primitive>,
+}
+
+impl Movement {
+    fn start_ns(&self) -> i64 {
+        self.samples.first().map_or(0, |s| s.time_ns)
+    }
+    fn end_ns(&self) -> i64 {
+        self.samples.last().map_or(0, |s| s.time_ns)
+    }
+}
+
+/// How far a list of primitives is from being a lap.
+enum Verdict {
+    Lap {
+        direction: Direction,
+        legs_m: [f64; 4],
+        turns_rad: [f64; 4],
+    },
+    Prefix,
+    Not(String),
+}
+
+/// Finds laps in encoder samples, one sample at a time.
+#[derive(Debug)]
+pub struct Segmenter {
+    params: OdometryParams,
+    side_m: Option<f64>,
+    options: LapOptions,
+    /// Movements since the candidate lap's start.
+    candidate: VecDeque<Movement>,
+    /// The movement under way, if the robot is moving.
+    moving: Option<Movement>,
+    /// Samples of the current stillness (the last one is where motion would start).
+    still_since: Option<EncoderSample>,
+    last: Option<EncoderSample>,
+    found: Vec<Found>,
+}
+
+impl Segmenter {
+    /// A segmenter for a robot with nominal odometry `params` and square side
+    /// `side_m` (`None`: legs need only agree with each other).
+    pub fn new(params: OdometryParams, side_m: Option<f64>, options: LapOptions) -> Self {
+        Self {
+            params,
+            side_m,
+            options,
+            candidate: VecDeque::new(),
+            moving: None,
+            still_since: None,
+            last: None,
+            found: Vec::new(),
+        }
+    }
+
+    /// Feeds the next sample (in time order).
+    pub fn push(&mut self, sample: EncoderSample) {
+        let Some(last) = self.last.replace(sample) else {
+            self.still_since = Some(sample);
+            return;
+        };
+        let dt_s = (sample.time_ns - last.time_ns) as f64 * 1e-9;
+        let (left_m, right_m) = self.params.wheel_travel_m(&last, &sample);
+        // At least one count of either wheel is jitter, not motion.
+        let tick_m = self.params.left_m_per_tick.max(self.params.right_m_per_tick);
+        let still_m = (self.options.still_speed_mps * dt_s).max(1.01 * tick_m);
+        if left_m.abs() <= still_m && right_m.abs() <= still_m {
+            let since = *self.still_since.get_or_insert(last);
+            if let Some(movement) = &mut self.moving {
+                movement.samples.push(sample);
+                if (sample.time_ns - since.time_ns) as f64 * 1e-9 >= self.options.min_rest_s {
+                    self.end_movement(since.time_ns);
+                }
+            }
+            return;
+        }
+        self.still_since = None;
+        let moving = self.moving.get_or_insert_with(|| Movement {
+            samples: vec![last],
+            primitives: Vec::new(),
+        });
+        moving.samples.push(sample);
+        let distance_m = 0.5 * (left_m + right_m);
+        let turn_rad = (right_m - left_m) / self.params.wheelbase_m;
+        let kind = if (turn_rad * 0.5 * self.params.wheelbase_m).abs() > distance_m.abs() {
+            Kind::Turn
+        } else {
+            Kind::Leg
+        };
+        match moving.primitives.last_mut() {
+            Some(p) if p.kind == kind => {
+                p.distance_m += distance_m;
+                p.turn_rad += turn_rad;
+            }
+            _ => moving.primitives.push(Primitive {
+                kind,
+                distance_m,
+                turn_rad,
+            }),
+        }
+    }
+
+    /// Ends the stream: a lap under way is judged as it stands.
+    pub fn finish(mut self) -> Vec<Found> {
+        if self.moving.is_some() {
+            let end = self.still_since.or(self.last).map_or(i64::MAX, |s| s.time_ns);
+            self.end_movement(end);
+        }
+        while let Some(first) = self.candidate.front() {
+            let start = first.start_ns();
+            let end = self.candidate.back().map_or(start, Movement::end_ns);
+            let reason = match self.judge() {
+                Verdict::Prefix => "the recording ends before the lap is complete".to_string(),
+                Verdict::Not(reason) => reason,
+                Verdict::Lap { .. } => unreachable!("complete laps are taken at each rest"),
+            };
+            self.found.push(Found::Skipped(Skipped {
+                start_time_ns: start,
+                end_time_ns: end,
+                reason,
+            }));
+            self.candidate.clear();
+        }
+        self.found
+    }
+
+    /// Takes what was found so far.
+    pub fn drain(&mut self) -> Vec<Found> {
+        std::mem::take(&mut self.found)
+    }
+
+    /// The earliest time the segmenter may still report: callers keep the
+    /// ground truth from then on.
+    pub fn earliest_pending_ns(&self) -> Option<i64> {
+        self.candidate
+            .front()
+            .or(self.moving.as_ref())
+            .map(Movement::start_ns)
+            .or(self.still_since.map(|s| s.time_ns))
+    }
+
+    /// Closes the movement under way at `end_ns`, where the robot came to rest.
+    fn end_movement(&mut self, end_ns: i64) {
+        let Some(mut movement) = self.moving.take() else {
+            return;
+        };
+        movement.samples.retain(|s| s.time_ns <= end_ns);
+        movement.primitives = merge_small(
+            &movement.primitives,
+            self.min_leg_m(),
+            self.options.min_primitive_share,
+        );
+        self.candidate.push_back(movement);
+        self.settle();
+    }
+
+    fn min_leg_m(&self) -> f64 {
+        self.side_m.unwrap_or(1.0)
+    }
+
+    /// Takes a lap if the candidate is one, gives up its oldest movements
+    /// while it cannot become one.
+    fn settle(&mut self) {
+        loop {
+            if self.candidate.is_empty() {
+                return;
+            }
+            match self.judge() {
+                Verdict::Prefix => return,
+                Verdict::Lap {
+                    direction,
+                    legs_m,
+                    turns_rad,
+                } => {
+                    let mut encoders: Vec<EncoderSample> = Vec::new();
+                    for movement in self.candidate.drain(..) {
+                        encoders.extend(movement.samples);
+                    }
+                    encoders.dedup_by_key(|s| s.time_ns);
+                    self.found.push(Found::Lap(LapWindow {
+                        start_time_ns: encoders.first().map_or(0, |s| s.time_ns),
+                        end_time_ns: encoders.last().map_or(0, |s| s.time_ns),
+                        direction,
+                        legs_m,
+                        turns_rad,
+                        encoders,
+                    }));
+                    return;
+                }
+                Verdict::Not(reason) => {
+                    let dropped = self.candidate.pop_front().expect("candidate not empty");
+                    self.found.push(Found::Skipped(Skipped {
+                        start_time_ns: dropped.start_ns(),
+                        end_time_ns: dropped.end_ns(),
+                        reason,
+                    }));
+                }
+            }
+        }
+    }
+
+    fn judge(&self) -> Verdict {
+        let primitives: Vec<Primitive> = self
+            .candidate
+            .iter()
+            .flat_map(|m| m.primitives.iter().copied())
+            .collect();
+        let primitives = merge_small(&primitives, self.min_leg_m(), self.options.min_primitive_share);
+        let o = &self.options;
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let mut sign = 0.0;
+        let mut first_leg_m = None;
+        for (i, p) in primitives.iter().enumerate() {
+            let expected = if i % 2 == 0 { Kind::Leg } else { Kind::Turn };
+            if i >= 8 {
+                return Verdict::Not(format!(
+                    "more motion than one lap: {} legs and turns without closing the square",
+                    primitives.len()
+                ));
+            }
+            if p.kind != expected {
+                return Verdict::Not(match expected {
+                    Kind::Leg => format!(
+                        "a turn of {:.1} deg where a leg was expected (motion {} of the lap)",
+                        p.turn_rad.to_degrees(),
+                        i + 1
+                    ),
+                    Kind::Turn => format!(
+                        "two legs without a turn between them (motion {} of the lap)",
+                        i + 1
+                    ),
+                });
+            }
+            match p.kind {
+                Kind::Leg => {
+                    let reference = self.side_m.or(first_leg_m).unwrap_or(p.distance_m);
+                    first_leg_m.get_or_insert(p.distance_m);
+                    if p.distance_m <= 0.0
+                        || (p.distance_m - reference).abs() > o.leg_tolerance * reference
+                    {
+                        return Verdict::Not(format!(
+                            "leg {} is {:.3} m long, not about {reference:.3} m",
+                            i / 2 + 1,
+                            p.distance_m
+                        ));
+                    }
+                }
+                Kind::Turn => {
+                    let this_sign = p.turn_rad.signum();
+                    if sign == 0.0 {
+                        sign = this_sign;
+                    } else if this_sign != sign {
+                        return Verdict::Not(format!(
+                            "turn {} goes the other way ({:.1} deg)",
+                            i / 2 + 1,
+                            p.turn_rad.to_degrees()
+                        ));
+                    }
+                    if (p.turn_rad.abs() - quarter).abs() > o.turn_tolerance_deg.to_radians() {
+                        return Verdict::Not(format!(
+                            "turn {} is {:.1} deg, not about 90 deg",
+                            i / 2 + 1,
+                            p.turn_rad.to_degrees()
+                        ));
+                    }
+                }
+            }
+        }
+        if primitives.len() < 8 {
+            return Verdict::Prefix;
+        }
+        // Closure: the odometry must end near where it started.
+        let samples: Vec<EncoderSample> = self
+            .candidate
+            .iter()
+            .flat_map(|m| m.samples.iter().copied())
+            .collect();
+        let (pose, _) = crate::odometry::integrate(self.params, &samples);
+        let legs: Vec<f64> = primitives.iter().step_by(2).map(|p| p.distance_m).collect();
+        let side = self.side_m.unwrap_or(legs.iter().sum::<f64>() / 4.0);
+        let gap = pose.translation.vector.norm();
+        if gap > o.closure_tolerance * side {
+            return Verdict::Not(format!(
+                "four legs and turns that do not close: the odometry ends {gap:.3} m from the start"
+            ));
+        }
+        let turns: Vec<f64> = primitives.iter().skip(1).step_by(2).map(|p| p.turn_rad).collect();
+        Verdict::Lap {
+            direction: if sign > 0.0 { Direction::Ccw } else { Direction::Cw },
+            legs_m: [legs[0], legs[1], legs[2], legs[3]],
+            turns_rad: [turns[0], turns[1], turns[2], turns[3]],
+        }
+    }
+}
+
+/// Merges primitives too small to be a leg or a turn into their neighbours,
+/// and neighbours of the same kind into one.
+fn merge_small(primitives: &[Primitive], side_m: f64, share: f64) -> Vec<Primitive> {
+    let significant = |p: &Primitive| match p.kind {
+        Kind::Leg => p.distance_m.abs() >= share * side_m,
+        Kind::Turn => p.turn_rad.abs() >= (share * 90.0).to_radians(),
+    };
+    let mut merged: Vec<Primitive> = Vec::new();
+    let mut pending = Primitive {
+        kind: Kind::Leg,
+        distance_m: 0.0,
+        turn_rad: 0.0,
+    };
+    for p in primitives {
+        if !significant(p) {
+            pending.distance_m += p.distance_m;
+            pending.turn_rad += p.turn_rad;
+            continue;
+        }
+        let mut p = *p;
+        p.distance_m += pending.distance_m;
+        p.turn_rad += pending.turn_rad;
+        pending.distance_m = 0.0;
+        pending.turn_rad = 0.0;
+        match merged.last_mut() {
+            Some(last) if last.kind == p.kind => {
+                last.distance_m += p.distance_m;
+                last.turn_rad += p.turn_rad;
+            }
+            _ => merged.push(p),
+        }
+    }
+    if let Some(last) = merged.last_mut() {
+        last.distance_m += pending.distance_m;
+        last.turn_rad += pending.turn_rad;
+    }
+    merged
+}
+
+/// Segments a whole sequence of samples at once.
+pub fn find_laps(
+    params: OdometryParams,
+    side_m: Option<f64>,
+    options: LapOptions,
+    samples: impl IntoIterator<Item = EncoderSample>,
+) -> Vec<Found> {
+    let mut segmenter = Segmenter::new(params, side_m, options);
+    for sample in samples {
+        segmenter.push(sample);
+    }
+    segmenter.finish()
+}

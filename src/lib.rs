@@ -1,0 +1,43 @@
+//! umbmark calibrates the odometry of differential-drive robots from MCAP
+//! recordings of the UMBmark test (Borenstein & Feng, 1996).
+//!
+//! The pipeline, one module per stage:
+//!
+//! ```text
+//! read  ->  odometry  ->  laps  ->  umbmark  ->  report
+//!  |                                            \-> write (MCAP out)
+//!  \ (MCAP in)
+//! ```
+//!
+//! [`pipeline`] runs the stages over recordings; [`simulate`] makes
+//! recordings with known truth.
+//!
+//! ```
+//! use umbmark::umbmark::{Figures, ReturnError};
+//!
+//! // Centres of gravity of the first test vector (L = 4 m, b = 0.34 m).
+//! let at = |x_m, y_m| ReturnError { x_m, y_m, theta_rad: 0.0 };
+//! let figures = Figures::compute(&[at(-0.209948, -0.230509)], &[at(-0.031341, 0.031342)], 4.0, 0.34);
+//! assert!((figures.e_d - 1.000949).abs() < 1e-6);
+//! assert!((figures.e_b - 1.009694).abs() < 1e-6);
+//! ```
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod laps;
+pub mod math;
+pub mod odometry;
+pub mod pipeline;
+pub mod read;
+pub mod report;
+pub mod samples;
+pub mod simulate;
+pub mod umbmark;
+pub mod write;
+
+/// Transport types generated from `schemas/` (protobuf). Converted to
+/// [`samples`] types at the edge, in `read` and `write`.
+#[allow(missing_docs)]
+pub mod proto {
+    include!(concat!(env!("OUT_DIR"), "/umbmark.rs"));
+}

@@ -1,0 +1,207 @@
+//! The `umbmark` binary: parses the command line, calls the library, maps
+//! the outcome to an exit code (0 ok, 1 error, 2 usage, 3 done with
+//! something skipped or lost).
+
+mod cli;
+
+use std::{
+    collections::BTreeSet,
+    io::Write,
+    path::{Path, PathBuf},
+    process::ExitCode,
+};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use rayon::prelude::*;
+
+use cli::{CalibrateArgs, Cli, Command, InfoArgs, SimulateArgs};
+use umbmark::{
+    pipeline::{self, CalibrateOptions, Input},
+    read::{self, Role, SelectOptions},
+    report::{self, json::Report},
+    simulate, write,
+};
+
+/// How a command ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Outcome {
+    /// Everything worked.
+    Success,
+    /// Finished, but something was skipped or lost.
+    Partial,
+    /// Failed.
+    Failure,
+}
+
+impl Outcome {
+    fn code(self) -> ExitCode {
+        ExitCode::from(match self {
+            Outcome::Success => 0,
+            Outcome::Failure => 1,
+            Outcome::Partial => 3,
+        })
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(error) => {
+            let _ = error.print();
+            return ExitCode::from(if error.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => log::LevelFilter::Error,
+        (false, 0) => log::LevelFilter::Warn,
+        (false, 1) => log::LevelFilter::Info,
+        (false, _) => log::LevelFilter::Debug,
+    };
+    env_logger::Builder::new()
+        .filter_level(level)
+        .format_timestamp(None)
+        .format_target(false)
+        .init();
+    let result = match &cli.command {
+        Command::Calibrate(args) => calibrate(args),
+        Command::Info(args) => info(args),
+        Command::Simulate(args) => simulate(args),
+    };
+    match result {
+        Ok(outcome) => outcome.code(),
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            Outcome::Failure.code()
+        }
+    }
+}
+
+fn simulate(args: &SimulateArgs) -> Result<Outcome> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            toml::from_str(&text).with_context(|| format!("invalid simulator config {}", path.display()))?
+        }
+        None => simulate::SimConfig::default(),
+    };
+    args.apply(&mut config);
+    let simulation = simulate::simulate(&config).map_err(anyhow::Error::msg)?;
+    write::write_simulation(&simulation, &args.out)?;
+    let truth = serde_json::json!({
+        "output": args.out,
+        "truth": simulation.truth,
+        "robot": simulation.robot,
+        "encoder_samples": simulation.encoders.len(),
+        "ground_truth_samples": simulation.ground_truth.len(),
+    });
+    println!("{}", serde_json::to_string_pretty(&truth)?);
+    Ok(Outcome::Success)
+}
+
+fn info(args: &InfoArgs) -> Result<Outcome> {
+    let select = SelectOptions::from(args);
+    let mut outcome = Outcome::Success;
+    let mut out = std::io::stdout().lock();
+    let mut json = Vec::new();
+    for path in &args.files {
+        let summary = match read::summarize(path) {
+            Ok(summary) => summary,
+            Err(error) => {
+                eprintln!("error: {error}");
+                outcome = Outcome::Failure;
+                continue;
+            }
+        };
+        if summary.cut.is_some() && outcome == Outcome::Success {
+            outcome = Outcome::Partial;
+        }
+        let encoders = read::select_role(&summary, Role::WheelEncoder, select.encoders_topic.as_deref());
+        let truth = read::select_role(&summary, Role::GroundTruth, select.ground_truth_topic.as_deref());
+        if args.json {
+            json.push(serde_json::json!({
+                "summary": summary,
+                "encoders": encoders.as_ref().map(|c| c.topic.clone()).map_err(|e| e.to_string()),
+                "ground_truth": truth.as_ref().map(|c| c.topic.clone()).map_err(|e| e.to_string()),
+            }));
+            continue;
+        }
+        umbmark::report::info::write_text(&summary, &encoders, &truth, &mut out)?;
+    }
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&json)?)?;
+    }
+    Ok(outcome)
+}
+
+fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
+    let options = CalibrateOptions::from(args);
+    let all_inputs: Vec<PathBuf> = args.inputs.iter().chain(&args.bumps).cloned().collect();
+    let stems = output_names(&args.inputs);
+    let runs: Vec<Result<pipeline::Calibration>> = args
+        .inputs
+        .par_iter()
+        .map(|path| {
+            let mut inputs = vec![Input { path: path.clone(), bumps: false }];
+            inputs.extend(args.bumps.iter().map(|path| Input { path: path.clone(), bumps: true }));
+            pipeline::calibrate(&inputs, &options).map_err(anyhow::Error::from)
+        })
+        .collect();
+    let mut outcomes = Vec::new();
+    let mut stdout = std::io::stdout().lock();
+    for ((path, stem), run) in args.inputs.iter().zip(&stems).zip(runs) {
+        let outcome = (|| -> Result<Outcome> {
+            let calibration = run?;
+            let folder = args.out.join(stem);
+            let report_path = folder.join("report.json");
+            write::refuse_input(&report_path, &all_inputs)?;
+            write::write_file(&report_path, Report::new(&calibration).to_json().as_bytes())?;
+            report::summary(&calibration, &mut stdout)?;
+            writeln!(stdout, "  report: {}", report_path.display())?;
+            Ok(if calibration.lost_something() { Outcome::Partial } else { Outcome::Success })
+        })()
+        .unwrap_or_else(|error| {
+            eprintln!("error: {:#}", error.context(format!("calibrating {}", path.display())));
+            Outcome::Failure
+        });
+        outcomes.push(outcome);
+    }
+    Ok(batch_outcome(&outcomes))
+}
+
+/// One run failing among several makes the batch partial, not failed.
+fn batch_outcome(outcomes: &[Outcome]) -> Outcome {
+    let failed = outcomes.iter().filter(|o| **o == Outcome::Failure).count();
+    if failed == outcomes.len() {
+        Outcome::Failure
+    } else if failed > 0 || outcomes.contains(&Outcome::Partial) {
+        Outcome::Partial
+    } else {
+        Outcome::Success
+    }
+}
+
+/// Output folder names: the input stems, made unique with a counter.
+fn output_names(inputs: &[PathBuf]) -> Vec<String> {
+    let mut seen = BTreeSet::new();
+    inputs
+        .iter()
+        .map(|path| {
+            let stem = stem(path);
+            let mut name = stem.clone();
+            let mut n = 2;
+            while !seen.insert(name.clone()) {
+                name = format!("{stem}-{n}");
+                n += 1;
+            }
+            name
+        })
+        .collect()
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".to_string())
+}

@@ -1,0 +1,81 @@
+//! Geometry shared by every stage: planar poses, angles, quaternions.
+//!
+//! In: nothing (leaf module). Out: [`Pose2`] and helpers that convert
+//! between planar poses and the 3D poses recordings carry.
+
+use nalgebra::{Isometry2, UnitQuaternion, Vector2};
+
+/// A rigid planar transform; `a_from_b * p_in_b = p_in_a`.
+pub type Pose2 = Isometry2<f64>;
+
+/// Builds a pose from a position and a heading (counter-clockwise positive).
+pub fn pose2(x_m: f64, y_m: f64, heading_rad: f64) -> Pose2 {
+    Pose2::new(Vector2::new(x_m, y_m), heading_rad)
+}
+
+/// The heading of a pose in radians, in (-pi, pi].
+pub fn heading_rad(pose: &Pose2) -> f64 {
+    pose.rotation.angle()
+}
+
+/// Wraps an angle into (-pi, pi].
+pub fn wrap_angle_rad(angle_rad: f64) -> f64 {
+    let wrapped = angle_rad.rem_euclid(std::f64::consts::TAU);
+    if wrapped > std::f64::consts::PI {
+        wrapped - std::f64::consts::TAU
+    } else {
+        wrapped
+    }
+}
+
+/// The planar pose of a 3D pose: its position's x and y and its yaw about z.
+pub fn planar_from_3d(x_m: f64, y_m: f64, orientation: &UnitQuaternion<f64>) -> Pose2 {
+    let (_roll, _pitch, yaw) = orientation.euler_angles();
+    pose2(x_m, y_m, yaw)
+}
+
+/// The unit quaternion (x, y, z, w) of a rotation by `yaw_rad` about z.
+pub fn quaternion_from_yaw(yaw_rad: f64) -> [f64; 4] {
+    let half = 0.5 * yaw_rad;
+    [0.0, 0.0, half.sin(), half.cos()]
+}
+
+/// Interpolates between two poses: linear in position, shortest way in heading.
+pub fn interpolate(a: &Pose2, b: &Pose2, fraction: f64) -> Pose2 {
+    let position = a.translation.vector.lerp(&b.translation.vector, fraction);
+    let turn = wrap_angle_rad(heading_rad(b) - heading_rad(a));
+    Pose2::new(position, heading_rad(a) + fraction * turn)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wraps_angles_into_half_open_interval() {
+        assert_abs_diff_eq!(wrap_angle_rad(3.0 * PI), PI, epsilon = 1e-12);
+        assert_abs_diff_eq!(wrap_angle_rad(-PI), PI, epsilon = 1e-12);
+        assert_abs_diff_eq!(wrap_angle_rad(0.5), 0.5, epsilon = 1e-12);
+        assert_abs_diff_eq!(wrap_angle_rad(-0.5 - 2.0 * PI), -0.5, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn yaw_survives_the_round_trip_through_a_quaternion() {
+        for yaw in [-3.0, -1.0, 0.0, 0.7, 3.1] {
+            let [x, y, z, w] = quaternion_from_yaw(yaw);
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            assert_abs_diff_eq!(heading_rad(&planar_from_3d(0.0, 0.0, &q)), yaw, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn interpolation_takes_the_short_way_round() {
+        let a = pose2(0.0, 0.0, 3.0);
+        let b = pose2(2.0, 0.0, -3.0);
+        let mid = interpolate(&a, &b, 0.5);
+        assert_abs_diff_eq!(mid.translation.x, 1.0, epsilon = 1e-12);
+        assert_abs_diff_eq!(wrap_angle_rad(heading_rad(&mid)), PI, epsilon = 1e-9);
+    }
+}

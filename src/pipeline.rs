@@ -1,0 +1,532 @@
+//! Runs the stages over recordings: read -> odometry -> laps -> umbmark,
+//! files in parallel (rayon), laps in parallel, results sorted so the output
+//! does not depend on the scheduling.
+//!
+//! In: the paths of the recordings of one run and [`CalibrateOptions`].
+//! Out: a [`Calibration`]: the laps with their return errors, the skipped
+//! stretches, the UMBmark figures and corrections, and warnings.
+
+use std::{
+    collections::VecDeque,
+    path::{Path, PathBuf},
+};
+
+use rayon::prelude::*;
+
+use crate::{
+    config::{self, RawParams, RobotParams},
+    laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
+    math::{Pose2, heading_rad, interpolate, wrap_angle_rad},
+    odometry::{OdometryParams, integrate},
+    read::{self, SampleStats, SelectOptions, Selection},
+    samples::{PoseSample, Sample},
+    umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
+};
+
+/// What can stop a run.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// A recording could not be read.
+    #[error(transparent)]
+    Read(#[from] read::ReadError),
+    /// A parameter is missing or wrong.
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    /// The robot TOML file could not be read.
+    #[error("cannot read {path}: {source}")]
+    RobotFile {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// No lap was found in a direction.
+    #[error("no {direction} lap found in {inputs}{}", skipped_note(.skipped))]
+    NoLaps {
+        /// The direction without laps.
+        direction: Direction,
+        /// The inputs of the run.
+        inputs: String,
+        /// How many stretches were skipped.
+        skipped: usize,
+    },
+    /// The recordings of one run describe different robots.
+    #[error("{path} has other robot parameters than {first}: one run must be one robot")]
+    MixedRobots {
+        /// The first recording.
+        first: PathBuf,
+        /// The one that differs.
+        path: PathBuf,
+    },
+}
+
+fn skipped_note(skipped: &usize) -> String {
+    match skipped {
+        0 => String::new(),
+        n => format!(" ({n} stretches of motion were skipped; see the log with -v)"),
+    }
+}
+
+/// `pub type Result` of the pipeline.
+pub type Result<T> = std::result::Result<T, PipelineError>;
+
+/// Options of a calibration run.
+#[derive(Debug, Clone)]
+pub struct CalibrateOptions {
+    /// A TOML file whose keys override the recordings' `umbmark.robot` record.
+    pub robot_file: Option<PathBuf>,
+    /// Which channels to read.
+    pub select: SelectOptions,
+    /// Lap segmentation tolerances.
+    pub laps: LapOptions,
+    /// Longest gap in the ground truth to interpolate across, s.
+    pub max_ground_truth_gap_s: f64,
+}
+
+impl Default for CalibrateOptions {
+    fn default() -> Self {
+        Self {
+            robot_file: None,
+            select: SelectOptions::default(),
+            laps: LapOptions::default(),
+            max_ground_truth_gap_s: 0.5,
+        }
+    }
+}
+
+/// One recording of a run.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Input {
+    /// The file.
+    pub path: PathBuf,
+    /// Its laps are bump runs (extended UMBmark), from `--bumps`.
+    pub bumps: bool,
+}
+
+/// A lap with its measurements.
+#[derive(Debug, Clone)]
+pub struct MeasuredLap {
+    /// The recording it came from.
+    pub source: PathBuf,
+    /// Whether it is a bump run.
+    pub bumps: bool,
+    /// Where and how the lap was found.
+    pub window: LapWindow,
+    /// Ground truth at the lap's start, world frame.
+    pub start_in_world: Pose2,
+    /// Ground truth at the lap's end, world frame.
+    pub end_in_world: Pose2,
+    /// Ground truth at the end in the lap-start frame (`absolute`).
+    pub absolute_in_lap: Pose2,
+    /// Return error with the nominal parameters.
+    pub error: ReturnError,
+    /// Return error with the corrected parameters.
+    pub error_after: Option<ReturnError>,
+}
+
+/// A skipped stretch and the recording it is in.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SkippedStretch {
+    /// The recording.
+    pub input: PathBuf,
+    /// The stretch.
+    #[serde(flatten)]
+    pub stretch: Skipped,
+}
+
+/// What reading one recording gave.
+#[derive(Debug, Clone)]
+pub struct InputResult {
+    /// The recording.
+    pub input: Input,
+    /// Its parameters.
+    pub robot: RobotParams,
+    /// The channels used.
+    pub selection: Selection,
+    /// Counts from reading.
+    pub stats: SampleStats,
+    /// Laps found, by start time.
+    pub laps: Vec<MeasuredLap>,
+    /// Stretches skipped, by start time.
+    pub skipped: Vec<Skipped>,
+}
+
+/// The outcome of a calibration run.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// The recordings, in the order given.
+    pub inputs: Vec<InputResult>,
+    /// The robot's nominal parameters (of the first recording).
+    pub robot: RobotParams,
+    /// The side L used.
+    pub square_side_m: f64,
+    /// Whether L was estimated from the odometry's legs.
+    pub square_side_estimated: bool,
+    /// All laps, by recording order then start time.
+    pub laps: Vec<MeasuredLap>,
+    /// All skipped stretches.
+    pub skipped: Vec<SkippedStretch>,
+    /// UMBmark figures of the bump-free laps.
+    pub figures: Figures,
+    /// The corrected parameters.
+    pub correction: Correction,
+    /// UMBmark figures of the same laps dead-reckoned with the correction.
+    pub figures_after: Figures,
+    /// The extended UMBmark's figure, when there are bump runs.
+    pub nonsystematic: Option<Nonsystematic>,
+    /// Things the user should know.
+    pub warnings: Vec<String>,
+}
+
+impl Calibration {
+    /// Whether anything was skipped or lost (exit code 3).
+    pub fn lost_something(&self) -> bool {
+        !self.skipped.is_empty()
+            || self
+                .inputs
+                .iter()
+                .any(|i| i.stats.cut.is_some() || i.stats.undecodable_messages > 0)
+    }
+}
+
+/// Reads the parameters of one recording.
+pub fn robot_params(
+    summary: &read::RecordingSummary,
+    robot_file: Option<&Path>,
+) -> Result<RobotParams> {
+    let mut raw = RawParams::default();
+    if let Some(values) = summary.metadata_record(config::ROBOT_RECORD) {
+        raw.add_metadata(summary.path.clone(), values);
+    }
+    if let Some(path) = robot_file {
+        let text = std::fs::read_to_string(path).map_err(|source| PipelineError::RobotFile {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        raw.add_toml(path.to_path_buf(), &text)?;
+    }
+    Ok(raw.resolve()?)
+}
+
+/// Whether a recording's `umbmark.test` record says it is a bump run.
+fn is_bump_recording(summary: &read::RecordingSummary) -> bool {
+    summary
+        .metadata_record(config::TEST_RECORD)
+        .and_then(|values| values.get("bumps"))
+        .and_then(|bumps| bumps.trim().parse::<f64>().ok())
+        .is_some_and(|bumps| bumps > 0.0)
+}
+
+/// The ground truth around the laps being assembled, in time order.
+struct GroundTruthTrack {
+    samples: VecDeque<PoseSample>,
+    max_gap_ns: i64,
+}
+
+impl GroundTruthTrack {
+    fn push(&mut self, sample: PoseSample) {
+        let at = self
+            .samples
+            .iter()
+            .rposition(|s| s.time_ns <= sample.time_ns)
+            .map_or(0, |i| i + 1);
+        if at > 0 && self.samples[at - 1].time_ns == sample.time_ns {
+            return; // a duplicate
+        }
+        self.samples.insert(at, sample);
+    }
+
+    fn latest_ns(&self) -> Option<i64> {
+        self.samples.back().map(|s| s.time_ns)
+    }
+
+    /// Drops samples no longer needed, keeping one before `time_ns`.
+    fn forget_before(&mut self, time_ns: i64) {
+        while self.samples.len() > 1 && self.samples[1].time_ns <= time_ns {
+            self.samples.pop_front();
+        }
+    }
+
+    /// The pose at `time_ns`, interpolated between the samples around it.
+    fn at(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
+        let after = self.samples.partition_point(|s| s.time_ns < time_ns);
+        if let Some(exact) = self.samples.get(after).filter(|s| s.time_ns == time_ns) {
+            return Ok(exact.pose_in_world);
+        }
+        let (Some(before), Some(next)) = (
+            after.checked_sub(1).and_then(|i| self.samples.get(i)),
+            self.samples.get(after),
+        ) else {
+            return Err(format!("no ground truth around {time_ns} ns"));
+        };
+        let gap_ns = next.time_ns - before.time_ns;
+        if gap_ns > self.max_gap_ns {
+            return Err(format!(
+                "the ground truth has a gap of {:.3} s around {time_ns} ns",
+                gap_ns as f64 * 1e-9
+            ));
+        }
+        let fraction = (time_ns - before.time_ns) as f64 / gap_ns as f64;
+        Ok(interpolate(&before.pose_in_world, &next.pose_in_world, fraction))
+    }
+}
+
+/// The return error `absolute - calculated` of a lap, in the lap-start frame.
+pub fn return_error(absolute_in_lap: &Pose2, calculated_in_lap: &Pose2, calculated_turn_rad: f64) -> ReturnError {
+    ReturnError {
+        x_m: absolute_in_lap.translation.x - calculated_in_lap.translation.x,
+        y_m: absolute_in_lap.translation.y - calculated_in_lap.translation.y,
+        theta_rad: wrap_angle_rad(heading_rad(absolute_in_lap) - calculated_turn_rad),
+    }
+}
+
+/// Reads one recording: finds its laps and measures their return errors
+/// against the ground truth, streaming.
+pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputResult> {
+    let summary = read::summarize(&input.path)?;
+    let robot = robot_params(&summary, options.robot_file.as_deref())?;
+    let selection = read::select_channels(&summary, &options.select)?;
+    let bumps = input.bumps || is_bump_recording(&summary);
+    let nominal = OdometryParams::nominal(&robot);
+
+    let mut segmenter = Segmenter::new(nominal, robot.square_side_m, options.laps);
+    let mut truth = GroundTruthTrack {
+        samples: VecDeque::new(),
+        max_gap_ns: (options.max_ground_truth_gap_s * 1e9) as i64,
+    };
+    let mut pending: Vec<LapWindow> = Vec::new();
+    let mut laps = Vec::new();
+    let mut skipped = Vec::new();
+    let measure = |window: LapWindow, truth: &GroundTruthTrack, laps: &mut Vec<_>, skipped: &mut Vec<Skipped>| {
+        match measure_lap(&input.path, bumps, window, truth, nominal) {
+            Ok(lap) => laps.push(lap),
+            Err(stretch) => skipped.push(stretch),
+        }
+    };
+    let mut last_encoder_ns = i64::MIN;
+    let stats = read::read_samples(&input.path, &selection, |sample| match sample {
+        Sample::Pose(pose) => truth.push(pose),
+        Sample::Encoder(encoder) => {
+            if encoder.time_ns <= last_encoder_ns {
+                return; // out of order or duplicate: ordering comes with the fault-handling work
+            }
+            last_encoder_ns = encoder.time_ns;
+            segmenter.push(encoder);
+            for found in segmenter.drain() {
+                match found {
+                    Found::Lap(window) => pending.push(window),
+                    Found::Skipped(stretch) => skipped.push(stretch),
+                }
+            }
+            let latest = truth.latest_ns().unwrap_or(i64::MIN);
+            let (ready, waiting): (Vec<_>, Vec<_>) =
+                pending.drain(..).partition(|w| latest > w.end_time_ns);
+            pending = waiting;
+            for window in ready {
+                measure(window, &truth, &mut laps, &mut skipped);
+            }
+            let keep_from = pending
+                .iter()
+                .map(|w| w.start_time_ns)
+                .chain(segmenter.earliest_pending_ns())
+                .min()
+                .unwrap_or(encoder.time_ns);
+            truth.forget_before(keep_from);
+        }
+    })?;
+    for found in segmenter.finish() {
+        match found {
+            Found::Lap(window) => pending.push(window),
+            Found::Skipped(stretch) => skipped.push(stretch),
+        }
+    }
+    for window in pending {
+        measure(window, &truth, &mut laps, &mut skipped);
+    }
+    laps.sort_by_key(|l: &MeasuredLap| l.window.start_time_ns);
+    skipped.sort_by_key(|s| s.start_time_ns);
+    Ok(InputResult {
+        input: input.clone(),
+        robot,
+        selection,
+        stats,
+        laps,
+        skipped,
+    })
+}
+
+fn measure_lap(
+    source: &Path,
+    bumps: bool,
+    window: LapWindow,
+    truth: &GroundTruthTrack,
+    nominal: OdometryParams,
+) -> std::result::Result<MeasuredLap, Skipped> {
+    let skip = |reason: String| Skipped {
+        start_time_ns: window.start_time_ns,
+        end_time_ns: window.end_time_ns,
+        reason: format!("{} lap: {reason}", window.direction),
+    };
+    let start_in_world = truth.at(window.start_time_ns).map_err(|r| skip(format!("at its start, {r}")))?;
+    let end_in_world = truth.at(window.end_time_ns).map_err(|r| skip(format!("at its end, {r}")))?;
+    let absolute_in_lap = start_in_world.inverse() * end_in_world;
+    let (calculated, turn) = integrate(nominal, &window.encoders);
+    let error = return_error(&absolute_in_lap, &calculated, turn);
+    Ok(MeasuredLap {
+        source: source.to_path_buf(),
+        bumps,
+        window,
+        start_in_world,
+        end_in_world,
+        absolute_in_lap,
+        error,
+        error_after: None,
+    })
+}
+
+/// Calibrates from the laps of `inputs` (one run).
+pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibration> {
+    let results: Vec<InputResult> = inputs
+        .par_iter()
+        .map(|input| process_input(input, options))
+        .collect::<Result<_>>()?;
+    combine(results)
+}
+
+/// Combines the laps of the recordings of one run into a calibration.
+pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
+    let first = results.first().expect("a run has at least one input");
+    let robot = first.robot.clone();
+    for result in &results[1..] {
+        let same = RobotParams {
+            square_side_m: robot.square_side_m,
+            ..result.robot.clone()
+        } == robot;
+        if !same {
+            return Err(PipelineError::MixedRobots {
+                first: first.input.path.clone(),
+                path: result.input.path.clone(),
+            });
+        }
+    }
+    let mut warnings = Vec::new();
+    let mut laps: Vec<MeasuredLap> = results.iter().flat_map(|r| r.laps.iter().cloned()).collect();
+    let skipped: Vec<SkippedStretch> = results
+        .iter()
+        .flat_map(|r| {
+            r.skipped.iter().map(|s| SkippedStretch {
+                input: r.input.path.clone(),
+                stretch: s.clone(),
+            })
+        })
+        .collect();
+    for result in &results {
+        if let Some(cut) = &result.stats.cut {
+            warnings.push(format!(
+                "{}: reading stopped at byte {}: {}; the laps before it are used",
+                result.input.path.display(),
+                cut.offset,
+                cut.reason
+            ));
+        }
+        if result.stats.undecodable_messages > 0 {
+            warnings.push(format!(
+                "{}: {} messages could not be decoded and were skipped; the first: {}",
+                result.input.path.display(),
+                result.stats.undecodable_messages,
+                result.stats.first_undecodable.as_deref().unwrap_or("?")
+            ));
+        }
+    }
+
+    let (square_side_m, square_side_estimated) = match robot.square_side_m {
+        Some(side) => (side, false),
+        None => {
+            let mut legs: Vec<f64> = laps.iter().flat_map(|l| l.window.legs_m).collect();
+            legs.sort_by(f64::total_cmp);
+            let side = legs.get(legs.len() / 2).copied().unwrap_or(f64::NAN);
+            warnings.push(format!(
+                "square_side_m is not given; estimated from the odometry's {} legs: {side:.4} m",
+                legs.len()
+            ));
+            (side, true)
+        }
+    };
+
+    let inputs_label = || {
+        results
+            .iter()
+            .map(|r| r.input.path.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let systematic = |direction| {
+        laps.iter()
+            .filter(move |l| !l.bumps && l.window.direction == direction)
+            .map(|l| l.error)
+            .collect::<Vec<_>>()
+    };
+    let (cw, ccw) = (systematic(Direction::Cw), systematic(Direction::Ccw));
+    for (direction, errors) in [(Direction::Cw, &cw), (Direction::Ccw, &ccw)] {
+        if errors.is_empty() {
+            return Err(PipelineError::NoLaps {
+                direction,
+                inputs: inputs_label(),
+                skipped: skipped.len(),
+            });
+        }
+        if errors.len() < 5 {
+            warnings.push(format!(
+                "only {} {direction} laps (UMBmark asks for 5 in each direction)",
+                errors.len()
+            ));
+        }
+    }
+    let figures = Figures::compute(&cw, &ccw, square_side_m, robot.wheelbase_m);
+    let correction = Correction::from_errors(
+        figures.e_d,
+        figures.e_b,
+        robot.wheelbase_m,
+        robot.wheel_diameter_m,
+    );
+    let corrected = OdometryParams::corrected(&robot, correction.c_l, correction.c_r, correction.wheelbase_m);
+    laps.par_iter_mut().for_each(|lap| {
+        let (calculated, turn) = integrate(corrected, &lap.window.encoders);
+        lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
+    });
+    let after = |direction| {
+        laps.iter()
+            .filter(|l| !l.bumps && l.window.direction == direction)
+            .filter_map(|l| l.error_after)
+            .collect::<Vec<_>>()
+    };
+    let figures_after = Figures::compute(
+        &after(Direction::Cw),
+        &after(Direction::Ccw),
+        square_side_m,
+        correction.wheelbase_m,
+    );
+    let bump = |direction| {
+        laps.iter()
+            .filter(|l| l.bumps && l.window.direction == direction)
+            .map(|l| l.error)
+            .collect::<Vec<_>>()
+    };
+    let (bump_cw, bump_ccw) = (bump(Direction::Cw), bump(Direction::Ccw));
+    let nonsystematic = (!bump_cw.is_empty() || !bump_ccw.is_empty())
+        .then(|| Nonsystematic::compute(&bump_cw, &bump_ccw, &figures));
+
+    Ok(Calibration {
+        inputs: results,
+        robot,
+        square_side_m,
+        square_side_estimated,
+        laps,
+        skipped,
+        figures,
+        correction,
+        figures_after,
+        nonsystematic,
+        warnings,
+    })
+}

@@ -1,0 +1,73 @@
+//! Decoding of the protobuf channels of umbmark's input contract:
+//! `umbmark.WheelEncoders` and `foxglove.PoseInFrame`.
+//!
+//! In: one message's bytes and its log time. Out: a [`Sample`], or why the
+//! message cannot be used. Transport types end here.
+
+use nalgebra::{Quaternion, UnitQuaternion};
+use prost::Message;
+
+use super::ChannelKind;
+use crate::{
+    math::planar_from_3d,
+    proto,
+    samples::{EncoderSample, PoseSample, Sample},
+};
+
+/// Quaternions shorter than this are rejected rather than normalised.
+const MIN_QUATERNION_NORM: f64 = 1e-6;
+
+pub(super) fn decode(
+    kind: ChannelKind,
+    data: &[u8],
+    log_time_ns: i64,
+) -> Result<Sample, String> {
+    match kind {
+        ChannelKind::WheelEncoders => {
+            let message = proto::WheelEncoders::decode(data).map_err(|e| e.to_string())?;
+            let time_ns = match message.timestamp {
+                Some(t) => timestamp_ns(t.seconds, i64::from(t.nanos))?,
+                None => log_time_ns,
+            };
+            Ok(Sample::Encoder(EncoderSample {
+                time_ns,
+                left_ticks: message.left_ticks,
+                right_ticks: message.right_ticks,
+            }))
+        }
+        ChannelKind::PoseInFrame => {
+            let message =
+                foxglove::messages::PoseInFrame::decode(data).map_err(|e| e.to_string())?;
+            let time_ns = match message.timestamp {
+                Some(t) => timestamp_ns(i64::from(t.sec()), i64::from(t.nsec()))?,
+                None => log_time_ns,
+            };
+            let pose = message.pose.ok_or("the message has no pose")?;
+            let position = pose.position.ok_or("the pose has no position")?;
+            let q = pose.orientation.ok_or("the pose has no orientation")?;
+            let values = [position.x, position.y, q.x, q.y, q.z, q.w];
+            if values.iter().any(|v| !v.is_finite()) {
+                return Err(format!("the pose holds a non-finite value: {values:?}"));
+            }
+            let quaternion = Quaternion::new(q.w, q.x, q.y, q.z);
+            if quaternion.norm() < MIN_QUATERNION_NORM {
+                return Err(format!(
+                    "the orientation quaternion is (near) zero: {:?}",
+                    [q.x, q.y, q.z, q.w]
+                ));
+            }
+            let orientation = UnitQuaternion::from_quaternion(quaternion);
+            Ok(Sample::Pose(PoseSample {
+                time_ns,
+                pose_in_world: planar_from_3d(position.x, position.y, &orientation),
+            }))
+        }
+    }
+}
+
+fn timestamp_ns(seconds: i64, nanos: i64) -> Result<i64, String> {
+    seconds
+        .checked_mul(1_000_000_000)
+        .and_then(|ns| ns.checked_add(nanos))
+        .ok_or_else(|| format!("timestamp {seconds} s {nanos} ns is out of range"))
+}

@@ -1,0 +1,69 @@
+//! The text of `umbmark info`: what a recording holds and which channels a
+//! run would use.
+//!
+//! In: a [`RecordingSummary`] and the channel choices. Out: text.
+
+use std::io::{self, Write};
+
+use crate::read::{ReadError, RecordingSummary, SelectedChannel};
+
+fn time(ns: Option<u64>) -> String {
+    ns.map_or("-".to_string(), |ns| format!("{:.9} s", ns as f64 * 1e-9))
+}
+
+/// Writes the summary of one recording.
+pub fn write_text(
+    summary: &RecordingSummary,
+    encoders: &Result<SelectedChannel, ReadError>,
+    ground_truth: &Result<SelectedChannel, ReadError>,
+    out: &mut impl Write,
+) -> io::Result<()> {
+    writeln!(out, "{}", summary.path.display())?;
+    writeln!(out, "  library: {:?}, profile: {:?}", summary.library, summary.profile)?;
+    writeln!(
+        out,
+        "  messages: {}, from {} to {}{}",
+        summary.message_count,
+        time(summary.start_time_ns),
+        time(summary.end_time_ns),
+        match (summary.start_time_ns, summary.end_time_ns) {
+            (Some(a), Some(b)) => format!(" ({:.3} s)", (b - a) as f64 * 1e-9),
+            _ => String::new(),
+        }
+    )?;
+    writeln!(out, "  channels: {}", summary.channels.len())?;
+    for c in &summary.channels {
+        let schema = if c.schema_name.is_empty() {
+            "(no schema)".to_string()
+        } else {
+            format!("{} [{}]", c.schema_name, c.schema_encoding)
+        };
+        let rate = c
+            .rate_hz()
+            .map_or(String::new(), |hz| format!(", {hz:.2} Hz"));
+        writeln!(
+            out,
+            "    {:>3} {}  {}  {}  {} messages{}",
+            c.id, c.topic, schema, c.message_encoding, c.message_count, rate
+        )?;
+    }
+    writeln!(out, "  metadata: {}", summary.metadata.len())?;
+    for (name, values) in &summary.metadata {
+        let keys: Vec<&str> = values.keys().map(String::as_str).collect();
+        writeln!(out, "    {name}: {}", keys.join(", "))?;
+    }
+    writeln!(out, "  attachments: {}", summary.attachments.len())?;
+    for a in &summary.attachments {
+        writeln!(out, "    {} ({}, {} bytes)", a.name, a.media_type, a.size_bytes)?;
+    }
+    let role = |choice: &Result<SelectedChannel, ReadError>| match choice {
+        Ok(channel) => channel.topic.clone(),
+        Err(error) => format!("none ({error})"),
+    };
+    writeln!(out, "  encoders: {}", role(encoders))?;
+    writeln!(out, "  ground truth: {}", role(ground_truth))?;
+    if let Some(cut) = &summary.cut {
+        writeln!(out, "  damaged: reading stopped at byte {}: {}", cut.offset, cut.reason)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,205 @@
+//! The JSON report (`report.json`): a stable, versioned view of a
+//! calibration, SI units in the key names.
+//!
+//! In: a [`Calibration`]. Out: a [`Report`], serialisable with serde.
+
+use std::path::PathBuf;
+
+use crate::{
+    config::RobotParams,
+    pipeline::{Calibration, SkippedStretch},
+    umbmark::{Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations},
+};
+
+/// Version of the report's layout; raised when keys change meaning.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The report of one run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Report {
+    /// [`SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// The recordings of the run.
+    pub input: Vec<PathBuf>,
+    /// The robot's nominal parameters.
+    pub robot: RobotReport,
+    /// The laps, by recording then start time.
+    pub laps: Vec<LapReport>,
+    /// Stretches of motion that are not laps.
+    pub skipped: Vec<SkippedStretch>,
+    /// The UMBmark figures (bump-free laps).
+    pub umbmark: UmbmarkReport,
+    /// The corrected parameters.
+    pub correction: Correction,
+    /// The same laps dead-reckoned with the corrected parameters.
+    pub after_correction: AfterReport,
+    /// The extended UMBmark, when there are bump runs.
+    pub nonsystematic: Option<Nonsystematic>,
+    /// Things the user should know.
+    pub warnings: Vec<String>,
+}
+
+/// The robot's nominal parameters as used.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotReport {
+    /// Nominal wheelbase, m.
+    pub wheelbase_m: f64,
+    /// Nominal wheel diameter, m.
+    pub wheel_diameter_m: f64,
+    /// Encoder counts per wheel revolution.
+    pub ticks_per_rev: f64,
+    /// Side L used, m.
+    pub square_side_m: f64,
+    /// Whether L was estimated from the odometry (it was not given).
+    pub square_side_estimated: bool,
+    /// Counter width, when the counters wrap.
+    pub counter_bits: Option<u32>,
+}
+
+/// One lap.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LapReport {
+    /// 1-based position among the run's laps.
+    pub index: usize,
+    /// The recording.
+    pub input: PathBuf,
+    /// Direction.
+    pub direction: Direction,
+    /// Whether it is a bump run.
+    pub bumps: bool,
+    /// Start, ns since the epoch.
+    pub start_time_ns: i64,
+    /// End, ns since the epoch.
+    pub end_time_ns: i64,
+    /// Return error with the nominal parameters.
+    pub error: ReturnError,
+    /// Return error with the corrected parameters.
+    pub error_after: Option<ReturnError>,
+    /// Leg lengths seen by the nominal odometry, m.
+    pub legs_m: [f64; 4],
+    /// Corner turns seen by the nominal odometry, deg.
+    pub turns_deg: [f64; 4],
+}
+
+/// The UMBmark figures.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UmbmarkReport {
+    /// Clockwise runs.
+    pub cw: DirectionFigures,
+    /// Counter-clockwise runs.
+    pub ccw: DirectionFigures,
+    /// `E_max,syst`, m.
+    pub e_max_syst_m: f64,
+    /// alpha (x-based, used for the correction), deg.
+    pub alpha_deg: f64,
+    /// beta (x-based, used for the correction), deg.
+    pub beta_deg: f64,
+    /// alpha from the y coordinates, deg.
+    pub alpha_y_deg: f64,
+    /// beta from the y coordinates, deg.
+    pub beta_y_deg: f64,
+    /// Radius of the curved legs, m; null for straight legs.
+    pub radius_m: Option<f64>,
+    /// `E_d`.
+    pub e_d: f64,
+    /// `E_b`.
+    pub e_b: f64,
+    /// `A`, `B` or `A+B`.
+    pub error_type: ErrorKind,
+    /// The total rotations that show the error type.
+    pub rotations: Rotations,
+}
+
+/// Figures after correction.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AfterReport {
+    /// `E_max,syst` of the corrected dead reckoning, m.
+    pub e_max_syst_m: f64,
+    /// Clockwise runs.
+    pub cw: DirectionFigures,
+    /// Counter-clockwise runs.
+    pub ccw: DirectionFigures,
+}
+
+/// `A`, `B` or `A+B`.
+pub fn error_kind_label(kind: ErrorKind) -> &'static str {
+    match kind {
+        ErrorKind::A => "A",
+        ErrorKind::B => "B",
+        ErrorKind::Both => "A+B",
+    }
+}
+
+fn robot_report(robot: &RobotParams, square_side_m: f64, estimated: bool) -> RobotReport {
+    RobotReport {
+        wheelbase_m: robot.wheelbase_m,
+        wheel_diameter_m: robot.wheel_diameter_m,
+        ticks_per_rev: robot.ticks_per_rev,
+        square_side_m,
+        square_side_estimated: estimated,
+        counter_bits: robot.counter_bits,
+    }
+}
+
+impl Report {
+    /// The report of a calibration.
+    pub fn new(calibration: &Calibration) -> Self {
+        let f = &calibration.figures;
+        Self {
+            schema_version: SCHEMA_VERSION,
+            input: calibration.inputs.iter().map(|i| i.input.path.clone()).collect(),
+            robot: robot_report(
+                &calibration.robot,
+                calibration.square_side_m,
+                calibration.square_side_estimated,
+            ),
+            laps: calibration
+                .laps
+                .iter()
+                .enumerate()
+                .map(|(i, lap)| LapReport {
+                    index: i + 1,
+                    input: lap.source.clone(),
+                    direction: lap.window.direction,
+                    bumps: lap.bumps,
+                    start_time_ns: lap.window.start_time_ns,
+                    end_time_ns: lap.window.end_time_ns,
+                    error: lap.error,
+                    error_after: lap.error_after,
+                    legs_m: lap.window.legs_m,
+                    turns_deg: lap.window.turns_rad.map(f64::to_degrees),
+                })
+                .collect(),
+            skipped: calibration.skipped.clone(),
+            umbmark: UmbmarkReport {
+                cw: f.cw,
+                ccw: f.ccw,
+                e_max_syst_m: f.e_max_syst_m,
+                alpha_deg: f.alpha_deg,
+                beta_deg: f.beta_deg,
+                alpha_y_deg: f.alpha_y_deg,
+                beta_y_deg: f.beta_y_deg,
+                radius_m: f.radius_m,
+                e_d: f.e_d,
+                e_b: f.e_b,
+                error_type: f.error_type,
+                rotations: f.rotations,
+            },
+            correction: calibration.correction,
+            after_correction: AfterReport {
+                e_max_syst_m: calibration.figures_after.e_max_syst_m,
+                cw: calibration.figures_after.cw,
+                ccw: calibration.figures_after.ccw,
+            },
+            nonsystematic: calibration.nonsystematic,
+            warnings: calibration.warnings.clone(),
+        }
+    }
+
+    /// The report as pretty-printed JSON, newline-terminated.
+    pub fn to_json(&self) -> String {
+        let mut text = serde_json::to_string_pretty(self).expect("reports serialise");
+        text.push('\n');
+        text
+    }
+}

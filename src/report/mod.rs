@@ -1,0 +1,88 @@
+//! Stage `report`: renders a [`Calibration`](crate::pipeline::Calibration)
+//! for people and programs.
+//!
+//! In: a calibration. Out: the JSON report ([`json`]) and a short text
+//! summary ([`summary`]); renderers write to `impl Write` or return values,
+//! so they are tested without files.
+
+pub mod info;
+pub mod json;
+
+use std::io::{self, Write};
+
+use crate::pipeline::Calibration;
+
+/// Writes the short human summary of a run.
+pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()> {
+    let f = &calibration.figures;
+    let c = &calibration.correction;
+    let count = |direction, bumps: bool| {
+        calibration
+            .laps
+            .iter()
+            .filter(|l| l.window.direction == direction && l.bumps == bumps)
+            .count()
+    };
+    use crate::umbmark::Direction::{Ccw, Cw};
+    let inputs: Vec<String> = calibration
+        .inputs
+        .iter()
+        .map(|i| i.input.path.display().to_string())
+        .collect();
+    writeln!(out, "{}", inputs.join(", "))?;
+    writeln!(
+        out,
+        "  laps: {} cw, {} ccw{}; {} skipped",
+        count(Cw, false),
+        count(Ccw, false),
+        match count(Cw, true) + count(Ccw, true) {
+            0 => String::new(),
+            n => format!(", {n} bump runs"),
+        },
+        calibration.skipped.len()
+    )?;
+    writeln!(
+        out,
+        "  centres of gravity: cw ({:+.1}, {:+.1}) mm, ccw ({:+.1}, {:+.1}) mm",
+        f.cw.x_cg_m * 1e3,
+        f.cw.y_cg_m * 1e3,
+        f.ccw.x_cg_m * 1e3,
+        f.ccw.y_cg_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "  E_max,syst {:.1} mm -> {:.1} mm after correction",
+        f.e_max_syst_m * 1e3,
+        calibration.figures_after.e_max_syst_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "  alpha {:.4} deg, beta {:.4} deg; E_d {:.6}, E_b {:.6}; error type {}",
+        f.alpha_deg,
+        f.beta_deg,
+        f.e_d,
+        f.e_b,
+        json::error_kind_label(f.error_type)
+    )?;
+    writeln!(
+        out,
+        "  corrected: wheelbase {:.2} mm, D_L {:.3} mm, D_R {:.3} mm (c_L {:.6}, c_R {:.6})",
+        c.wheelbase_m * 1e3,
+        c.left_wheel_diameter_m * 1e3,
+        c.right_wheel_diameter_m * 1e3,
+        c.c_l,
+        c.c_r
+    )?;
+    if let Some(n) = &calibration.nonsystematic {
+        writeln!(
+            out,
+            "  E_theta,nonsys,avrg {:.3} deg over {} bump runs",
+            n.e_theta_nonsys_avrg_rad.to_degrees(),
+            n.runs
+        )?;
+    }
+    for warning in &calibration.warnings {
+        writeln!(out, "  warning: {warning}")?;
+    }
+    Ok(())
+}

@@ -1,0 +1,811 @@
+//! Stage `simulate`: a kinematic simulator of a differential-drive robot
+//! driving the UMBmark square under its own nominal odometry.
+//!
+//! In: a [`SimConfig`] (nominal robot, true errors `E_d`, `E_b`, `E_s`, the
+//! laps, speeds, rates, noise, seed). Out: a [`Simulation`]: encoder and
+//! ground-truth samples, and the [`Truth`] that made them. `write` turns it
+//! into an MCAP recording that follows umbmark's input contract.
+//!
+//! The robot executes each leg by turning both wheels through the same angle
+//! and each corner by turning them through opposite angles, so its *nominal*
+//! odometry returns to the start; its true wheels (diameters `D_L`, `D_R`,
+//! wheelbase `E_b b`) make it drift. Within one leg or turn the wheel angles
+//! stay proportional, so the true path is an exact circular arc: no
+//! integration error enters the truth.
+
+use std::f64::consts::PI;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::{
+    config::RobotParams,
+    math::{Pose2, heading_rad, interpolate, pose2},
+    samples::{EncoderSample, PoseSample},
+    umbmark::Direction,
+};
+
+/// One lap of the program.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LapSpec {
+    /// Direction of the lap.
+    pub direction: Direction,
+    /// Whether 10 bumps lie under the inside wheel on the first leg.
+    #[serde(default)]
+    pub bumps: bool,
+}
+
+/// Parses a lap program such as `5cw,5ccw` or `cw,ccw,2cw+bumps`.
+pub fn parse_laps(program: &str) -> Result<Vec<LapSpec>, String> {
+    let mut laps = Vec::new();
+    for item in program.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (body, bumps) = match item.strip_suffix("+bumps") {
+            Some(body) => (body, true),
+            None => (item, false),
+        };
+        let digits = body.chars().take_while(char::is_ascii_digit).count();
+        let count = if digits == 0 {
+            1
+        } else {
+            body[..digits]
+                .parse::<usize>()
+                .map_err(|e| format!("{item:?}: {e}"))?
+        };
+        let direction = match &body[digits..] {
+            "cw" => Direction::Cw,
+            "ccw" => Direction::Ccw,
+            other => {
+                return Err(format!(
+                    "{item:?}: expected cw or ccw, optionally with a count and +bumps, got {other:?}"
+                ));
+            }
+        };
+        laps.extend(std::iter::repeat_n(LapSpec { direction, bumps }, count));
+    }
+    if laps.is_empty() {
+        return Err("the lap program is empty".to_string());
+    }
+    Ok(laps)
+}
+
+/// Everything the simulator needs. Every field has a default, so a TOML file
+/// may set any subset.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Nominal wheelbase b, m.
+    pub wheelbase_m: f64,
+    /// Nominal wheel diameter D, m.
+    pub wheel_diameter_m: f64,
+    /// Encoder counts per wheel revolution.
+    pub ticks_per_rev: f64,
+    /// Side L of the square, m.
+    pub square_side_m: f64,
+    /// Width of the encoder counters in bits; counts wrap modulo `2^bits`.
+    pub counter_bits: Option<u32>,
+    /// Count of both encoders at the start.
+    pub initial_ticks: i64,
+    /// True `E_d = D_R / D_L`.
+    pub e_d: f64,
+    /// True `E_b = b_actual / b_nominal`.
+    pub e_b: f64,
+    /// True scale error `E_s = (D_R + D_L) / 2 / D_nominal`.
+    pub e_s: f64,
+    /// The laps, e.g. `5cw,5ccw` or `cw,ccw+bumps`.
+    pub laps: String,
+    /// Cruise speed on the legs, m/s.
+    pub speed_mps: f64,
+    /// Cruise turn rate at the corners, deg/s.
+    pub turn_rate_dps: f64,
+    /// Acceleration of each wheel, m/s^2.
+    pub accel_mps2: f64,
+    /// Encoder sample rate, Hz.
+    pub encoder_hz: f64,
+    /// Ground-truth sample rate, Hz.
+    pub ground_truth_hz: f64,
+    /// Standard deviation of the ground truth's position noise, m.
+    pub ground_truth_noise_m: f64,
+    /// Standard deviation of the ground truth's heading noise, rad.
+    pub ground_truth_noise_rad: f64,
+    /// Relative standard deviation of each wheel's true travel per leg (slip).
+    pub slip_per_leg: f64,
+    /// Relative standard deviation of each wheel's true travel per turn (slip).
+    pub slip_per_turn: f64,
+    /// Ground progress lost by the wheel at each bump, m.
+    pub bump_loss_m: f64,
+    /// Pause at each corner, before and after the turn, s.
+    pub corner_pause_s: f64,
+    /// Rest after each lap (and after carrying), s.
+    pub lap_pause_s: f64,
+    /// Carry the robot back to the start pose between laps (encoders stand still).
+    pub carry_back: bool,
+    /// How long carrying takes, s.
+    pub carry_s: f64,
+    /// Start pose in the world frame: x (m), y (m), heading (rad).
+    pub start_pose: [f64; 3],
+    /// Time of the first sample, ns since the Unix epoch.
+    pub start_time_ns: i64,
+    /// Seed of the random numbers.
+    pub seed: u64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            wheelbase_m: 0.34,
+            wheel_diameter_m: 0.15,
+            ticks_per_rev: 8192.0,
+            square_side_m: 4.0,
+            counter_bits: None,
+            initial_ticks: 0,
+            e_d: 1.0,
+            e_b: 1.0,
+            e_s: 1.0,
+            laps: "5cw,5ccw".to_string(),
+            speed_mps: 0.5,
+            turn_rate_dps: 60.0,
+            accel_mps2: 0.5,
+            encoder_hz: 100.0,
+            ground_truth_hz: 30.0,
+            ground_truth_noise_m: 0.0,
+            ground_truth_noise_rad: 0.0,
+            slip_per_leg: 0.0,
+            slip_per_turn: 0.0,
+            bump_loss_m: 0.002,
+            corner_pause_s: 0.0,
+            lap_pause_s: 2.0,
+            carry_back: false,
+            carry_s: 5.0,
+            start_pose: [0.0, 0.0, 0.0],
+            start_time_ns: 1_767_225_600_000_000_000, // 2026-01-01T00:00:00Z
+            seed: 1,
+        }
+    }
+}
+
+/// The true parameters of a simulated robot.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Truth {
+    /// `E_d = D_R / D_L`.
+    pub e_d: f64,
+    /// `E_b = b_actual / b_nominal`.
+    pub e_b: f64,
+    /// `E_s = (D_R + D_L) / 2 / D_nominal`.
+    pub e_s: f64,
+    /// True left wheel diameter, m.
+    pub left_wheel_diameter_m: f64,
+    /// True right wheel diameter, m.
+    pub right_wheel_diameter_m: f64,
+    /// True wheelbase, m.
+    pub wheelbase_m: f64,
+    /// The laps driven.
+    pub laps: Vec<LapSpec>,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// A simulated recording.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// The robot's nominal parameters, as its `umbmark.robot` record states them.
+    pub robot: RobotParams,
+    /// The true parameters.
+    pub truth: Truth,
+    /// Encoder samples, by time.
+    pub encoders: Vec<EncoderSample>,
+    /// Ground-truth samples (with noise), by time.
+    pub ground_truth: Vec<PoseSample>,
+    /// The configuration that made it.
+    pub config: SimConfig,
+}
+
+/// A stretch of the timeline with one kind of motion.
+#[derive(Debug, Clone)]
+struct Piece {
+    start_ns: i64,
+    duration_ns: i64,
+    start_pose: Pose2,
+    start_wheel_rad: [f64; 2],
+    motion: Motion,
+}
+
+#[derive(Debug, Clone)]
+enum Motion {
+    /// Nothing moves.
+    Still,
+    /// The wheels turn through `wheel_rad` (left, right), following `profile`;
+    /// `travel` gives the true ground travel (left, right) at knots of progress.
+    Wheels {
+        wheel_rad: [f64; 2],
+        profile: Trapezoid,
+        travel: Vec<Knot>,
+    },
+    /// The robot is carried to `to`; the wheels stand still.
+    Carry { to: Pose2 },
+}
+
+/// True travel of both wheels (m) at a progress `s` in [0, 1].
+#[derive(Debug, Clone, Copy)]
+struct Knot {
+    s: f64,
+    left_m: f64,
+    right_m: f64,
+}
+
+/// A trapezoidal (or triangular) velocity profile, normalised to progress 0..1.
+#[derive(Debug, Clone, Copy)]
+struct Trapezoid {
+    accel_s: f64,
+    total_s: f64,
+}
+
+impl Trapezoid {
+    fn new(distance: f64, max_speed: f64, accel: f64) -> Self {
+        if distance * accel <= max_speed * max_speed {
+            let accel_s = (distance / accel).sqrt();
+            Self {
+                accel_s,
+                total_s: 2.0 * accel_s,
+            }
+        } else {
+            let accel_s = max_speed / accel;
+            Self {
+                accel_s,
+                total_s: distance / max_speed + accel_s,
+            }
+        }
+    }
+
+    /// Progress in [0, 1] at `t` seconds into the motion.
+    fn progress(&self, t: f64) -> f64 {
+        let (ta, tt) = (self.accel_s, self.total_s);
+        if tt <= 0.0 {
+            return 1.0;
+        }
+        let t = t.clamp(0.0, tt);
+        // Area under the normalised speed curve: peak speed v with
+        // v * (tt - ta) = 1.
+        let v = 1.0 / (tt - ta);
+        let s = if t < ta {
+            0.5 * v / ta * t * t
+        } else if t <= tt - ta {
+            0.5 * v * ta + v * (t - ta)
+        } else {
+            let r = tt - t;
+            1.0 - 0.5 * v / ta * r * r
+        };
+        s.clamp(0.0, 1.0)
+    }
+}
+
+/// The pose reached from `start` after the wheels travel `left_m`, `right_m`
+/// in proportion (an exact arc) on wheelbase `b_m`.
+fn arc(start: &Pose2, left_m: f64, right_m: f64, b_m: f64) -> Pose2 {
+    let distance = 0.5 * (left_m + right_m);
+    let turn = (right_m - left_m) / b_m;
+    let half = 0.5 * turn;
+    let chord = if half.abs() < 1e-9 {
+        distance * (1.0 - half * half / 6.0)
+    } else {
+        distance * half.sin() / half
+    };
+    let heading = heading_rad(start);
+    let start_heading = start.rotation.angle();
+    debug_assert!((heading - start_heading).abs() < 1e-12);
+    pose2(
+        start.translation.x + chord * (heading + half).cos(),
+        start.translation.y + chord * (heading + half).sin(),
+        heading + turn,
+    )
+}
+
+impl Piece {
+    fn end_ns(&self) -> i64 {
+        self.start_ns + self.duration_ns
+    }
+
+    /// True pose and wheel angles at `t_ns` (within the piece).
+    fn state_at(&self, t_ns: i64, b_true_m: f64) -> (Pose2, [f64; 2]) {
+        let t_s = (t_ns - self.start_ns) as f64 * 1e-9;
+        match &self.motion {
+            Motion::Still => (self.start_pose, self.start_wheel_rad),
+            Motion::Carry { to } => {
+                let total_s = self.duration_ns as f64 * 1e-9;
+                let f = (t_s / total_s).clamp(0.0, 1.0);
+                let smooth = f * f * (3.0 - 2.0 * f);
+                (interpolate(&self.start_pose, to, smooth), self.start_wheel_rad)
+            }
+            Motion::Wheels {
+                wheel_rad,
+                profile,
+                travel,
+            } => {
+                let s = profile.progress(t_s);
+                let wheels = [
+                    self.start_wheel_rad[0] + s * wheel_rad[0],
+                    self.start_wheel_rad[1] + s * wheel_rad[1],
+                ];
+                (pose_along(&self.start_pose, travel, s, b_true_m), wheels)
+            }
+        }
+    }
+}
+
+/// The pose at progress `s` along piecewise-proportional wheel travel.
+fn pose_along(start: &Pose2, knots: &[Knot], s: f64, b_true_m: f64) -> Pose2 {
+    let mut pose = *start;
+    for pair in knots.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        if s <= a.s {
+            break;
+        }
+        let f = if s >= b.s { 1.0 } else { (s - a.s) / (b.s - a.s) };
+        pose = arc(
+            &pose,
+            f * (b.left_m - a.left_m),
+            f * (b.right_m - a.right_m),
+            b_true_m,
+        );
+        if s < b.s {
+            break;
+        }
+    }
+    pose
+}
+
+struct Builder<'a> {
+    config: &'a SimConfig,
+    truth: &'a Truth,
+    rng: ChaCha8Rng,
+    pieces: Vec<Piece>,
+    now_ns: i64,
+    pose: Pose2,
+    wheel_rad: [f64; 2],
+}
+
+fn seconds_ns(seconds: f64) -> i64 {
+    (seconds * 1e9).round() as i64
+}
+
+impl Builder<'_> {
+    fn push(&mut self, duration_ns: i64, motion: Motion) {
+        let piece = Piece {
+            start_ns: self.now_ns,
+            duration_ns,
+            start_pose: self.pose,
+            start_wheel_rad: self.wheel_rad,
+            motion,
+        };
+        let (end_pose, end_wheels) = piece.state_at(piece.end_ns(), self.truth.wheelbase_m);
+        self.now_ns = piece.end_ns();
+        self.pose = end_pose;
+        self.wheel_rad = end_wheels;
+        self.pieces.push(piece);
+    }
+
+    fn rest(&mut self, seconds: f64) {
+        if seconds > 0.0 {
+            self.push(seconds_ns(seconds), Motion::Still);
+        }
+    }
+
+    fn slip(&mut self, sigma: f64) -> f64 {
+        if sigma > 0.0 {
+            1.0 + Normal::new(0.0, sigma)
+                .expect("sigma checked positive")
+                .sample(&mut self.rng)
+        } else {
+            1.0
+        }
+    }
+
+    /// Turns the wheels through `wheel_rad`; bumps under `bump_wheel` (0 left, 1 right).
+    fn drive(&mut self, wheel_rad: [f64; 2], max_wheel_speed: f64, slip_sigma: f64, bump_wheel: Option<usize>) {
+        let c = self.config;
+        let radii = [
+            0.5 * self.truth.left_wheel_diameter_m,
+            0.5 * self.truth.right_wheel_diameter_m,
+        ];
+        let slips = [self.slip(slip_sigma), self.slip(slip_sigma)];
+        let full = [
+            wheel_rad[0] * radii[0] * slips[0],
+            wheel_rad[1] * radii[1] * slips[1],
+        ];
+        let mut travel = vec![Knot {
+            s: 0.0,
+            left_m: 0.0,
+            right_m: 0.0,
+        }];
+        if let Some(wheel) = bump_wheel {
+            // Ten bumps spread evenly along the leg; each costs the wheel
+            // `bump_loss_m` of ground progress over the bump's width.
+            let width_s = 0.02 / c.square_side_m;
+            let mut lost = 0.0;
+            for i in 0..10 {
+                let centre = (i as f64 + 0.5) / 10.0;
+                for (s, extra) in [(centre - 0.5 * width_s, 0.0), (centre + 0.5 * width_s, c.bump_loss_m)] {
+                    lost += extra;
+                    let mut knot = Knot {
+                        s,
+                        left_m: s * full[0],
+                        right_m: s * full[1],
+                    };
+                    if wheel == 0 {
+                        knot.left_m -= lost;
+                    } else {
+                        knot.right_m -= lost;
+                    }
+                    travel.push(knot);
+                }
+            }
+            let mut last = Knot {
+                s: 1.0,
+                left_m: full[0],
+                right_m: full[1],
+            };
+            if wheel == 0 {
+                last.left_m -= lost;
+            } else {
+                last.right_m -= lost;
+            }
+            travel.push(last);
+        } else {
+            travel.push(Knot {
+                s: 1.0,
+                left_m: full[0],
+                right_m: full[1],
+            });
+        }
+        let nominal_radius = 0.5 * c.wheel_diameter_m;
+        let distance = wheel_rad[0].abs().max(wheel_rad[1].abs()) * nominal_radius;
+        let profile = Trapezoid::new(distance, max_wheel_speed, c.accel_mps2);
+        self.push(
+            seconds_ns(profile.total_s),
+            Motion::Wheels {
+                wheel_rad,
+                profile,
+                travel,
+            },
+        );
+    }
+
+    fn lap(&mut self, lap: LapSpec) {
+        let c = self.config;
+        let r = 0.5 * c.wheel_diameter_m;
+        let leg_rad = c.square_side_m / r;
+        // On the spot, each wheel travels (pi/2) * b/2 for a quarter turn.
+        let turn_rad = 0.5 * PI * 0.5 * c.wheelbase_m / r;
+        let turn = lap.direction.sign() * turn_rad;
+        let turn_wheel_speed = c.turn_rate_dps.to_radians() * 0.5 * c.wheelbase_m;
+        // The inside wheel: right for cw, left for ccw.
+        let inside = match lap.direction {
+            Direction::Cw => 1,
+            Direction::Ccw => 0,
+        };
+        for corner in 0..4 {
+            let bumps = (lap.bumps && corner == 0).then_some(inside);
+            self.drive([leg_rad, leg_rad], c.speed_mps, c.slip_per_leg, bumps);
+            self.rest(c.corner_pause_s);
+            self.drive([-turn, turn], turn_wheel_speed, c.slip_per_turn, None);
+            if corner < 3 {
+                self.rest(c.corner_pause_s);
+            }
+        }
+    }
+}
+
+/// Validates a configuration and returns the laps it drives.
+fn check(config: &SimConfig) -> Result<Vec<LapSpec>, String> {
+    let positive = [
+        ("wheelbase_m", config.wheelbase_m),
+        ("wheel_diameter_m", config.wheel_diameter_m),
+        ("ticks_per_rev", config.ticks_per_rev),
+        ("square_side_m", config.square_side_m),
+        ("e_d", config.e_d),
+        ("e_b", config.e_b),
+        ("e_s", config.e_s),
+        ("speed_mps", config.speed_mps),
+        ("turn_rate_dps", config.turn_rate_dps),
+        ("accel_mps2", config.accel_mps2),
+        ("encoder_hz", config.encoder_hz),
+        ("ground_truth_hz", config.ground_truth_hz),
+        ("carry_s", config.carry_s),
+    ];
+    for (key, value) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(format!("{key} must be a positive number, got {value}"));
+        }
+    }
+    let non_negative = [
+        ("ground_truth_noise_m", config.ground_truth_noise_m),
+        ("ground_truth_noise_rad", config.ground_truth_noise_rad),
+        ("slip_per_leg", config.slip_per_leg),
+        ("slip_per_turn", config.slip_per_turn),
+        ("bump_loss_m", config.bump_loss_m),
+        ("corner_pause_s", config.corner_pause_s),
+        ("lap_pause_s", config.lap_pause_s),
+    ];
+    for (key, value) in non_negative {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(format!("{key} must be zero or positive, got {value}"));
+        }
+    }
+    if let Some(bits) = config.counter_bits
+        && !(2..=63).contains(&bits)
+    {
+        return Err(format!("counter_bits must be from 2 to 63, got {bits}"));
+    }
+    parse_laps(&config.laps)
+}
+
+/// Runs the simulation.
+pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
+    let laps = check(config)?;
+    let mean_diameter_m = config.e_s * config.wheel_diameter_m;
+    let truth = Truth {
+        e_d: config.e_d,
+        e_b: config.e_b,
+        e_s: config.e_s,
+        left_wheel_diameter_m: 2.0 / (config.e_d + 1.0) * mean_diameter_m,
+        right_wheel_diameter_m: 2.0 / (1.0 / config.e_d + 1.0) * mean_diameter_m,
+        wheelbase_m: config.e_b * config.wheelbase_m,
+        laps: laps.clone(),
+        seed: config.seed,
+    };
+    let [x, y, heading] = config.start_pose;
+    let start_pose = pose2(x, y, heading);
+    let mut builder = Builder {
+        config,
+        truth: &truth,
+        rng: ChaCha8Rng::seed_from_u64(config.seed),
+        pieces: Vec::new(),
+        now_ns: config.start_time_ns,
+        pose: start_pose,
+        wheel_rad: [0.0, 0.0],
+    };
+    builder.rest(config.lap_pause_s.max(1.0));
+    for (i, &lap) in laps.iter().enumerate() {
+        builder.lap(lap);
+        builder.rest(config.lap_pause_s);
+        if config.carry_back && i + 1 < laps.len() {
+            builder.push(seconds_ns(config.carry_s), Motion::Carry { to: start_pose });
+            builder.rest(config.lap_pause_s);
+        }
+    }
+    builder.rest(1.0);
+    let end_ns = builder.now_ns;
+    let Builder {
+        pieces, mut rng, ..
+    } = builder;
+
+    let b_true = truth.wheelbase_m;
+    let ticks_per_rad = config.ticks_per_rev / (2.0 * PI);
+    let wrap = |ticks: i64| match config.counter_bits {
+        Some(bits) => ticks.rem_euclid(1_i64 << bits),
+        None => ticks,
+    };
+    let mut cursor = 0;
+    let mut state_at = |t_ns: i64| {
+        while cursor + 1 < pieces.len() && pieces[cursor].end_ns() <= t_ns {
+            cursor += 1;
+        }
+        pieces[cursor].state_at(t_ns, b_true)
+    };
+
+    let encoder_times = sample_times(config.start_time_ns, end_ns, config.encoder_hz);
+    let gt_times = sample_times(config.start_time_ns, end_ns, config.ground_truth_hz);
+    let mut encoders = Vec::with_capacity(encoder_times.len());
+    let mut ground_truth = Vec::with_capacity(gt_times.len());
+    let noise = |sigma: f64, rng: &mut ChaCha8Rng| {
+        if sigma > 0.0 {
+            Normal::new(0.0, sigma).expect("sigma checked").sample(rng)
+        } else {
+            0.0
+        }
+    };
+    // Merge both clocks so the piece cursor only moves forward.
+    let (mut i, mut j) = (0, 0);
+    while i < encoder_times.len() || j < gt_times.len() {
+        let take_encoder = j >= gt_times.len()
+            || (i < encoder_times.len() && encoder_times[i] <= gt_times[j]);
+        if take_encoder {
+            let t_ns = encoder_times[i];
+            let (_, wheels) = state_at(t_ns);
+            encoders.push(EncoderSample {
+                time_ns: t_ns,
+                left_ticks: wrap(config.initial_ticks + (wheels[0] * ticks_per_rad).floor() as i64),
+                right_ticks: wrap(config.initial_ticks + (wheels[1] * ticks_per_rad).floor() as i64),
+            });
+            i += 1;
+        } else {
+            let t_ns = gt_times[j];
+            let (pose, _) = state_at(t_ns);
+            let noisy = pose2(
+                pose.translation.x + noise(config.ground_truth_noise_m, &mut rng),
+                pose.translation.y + noise(config.ground_truth_noise_m, &mut rng),
+                heading_rad(&pose) + noise(config.ground_truth_noise_rad, &mut rng),
+            );
+            ground_truth.push(PoseSample {
+                time_ns: t_ns,
+                pose_in_world: noisy,
+            });
+            j += 1;
+        }
+    }
+
+    Ok(Simulation {
+        robot: RobotParams {
+            wheelbase_m: config.wheelbase_m,
+            wheel_diameter_m: config.wheel_diameter_m,
+            ticks_per_rev: config.ticks_per_rev,
+            square_side_m: Some(config.square_side_m),
+            counter_bits: config.counter_bits,
+        },
+        truth,
+        encoders,
+        ground_truth,
+        config: config.clone(),
+    })
+}
+
+/// Sample times `start + k / hz` (rounded to ns) up to `end`.
+fn sample_times(start_ns: i64, end_ns: i64, hz: f64) -> Vec<i64> {
+    let period_ns = 1e9 / hz;
+    (0..)
+        .map(|k| start_ns + (k as f64 * period_ns).round() as i64)
+        .take_while(|&t| t <= end_ns)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::wrap_angle_rad;
+    use approx::assert_abs_diff_eq;
+
+    fn noise_free(laps: &str) -> SimConfig {
+        SimConfig {
+            laps: laps.to_string(),
+            ..SimConfig::default()
+        }
+    }
+
+    /// The true pose at the end of each lap: the last ground-truth sample
+    /// before the next motion.
+    fn final_pose(sim: &Simulation) -> Pose2 {
+        sim.ground_truth.last().unwrap().pose_in_world
+    }
+
+    #[test]
+    fn parses_lap_programs() {
+        let laps = parse_laps("2cw, ccw+bumps").unwrap();
+        assert_eq!(laps.len(), 3);
+        assert_eq!(laps[0], LapSpec { direction: Direction::Cw, bumps: false });
+        assert_eq!(laps[2], LapSpec { direction: Direction::Ccw, bumps: true });
+        assert!(parse_laps("5cv").is_err());
+        assert!(parse_laps("").is_err());
+    }
+
+    #[test]
+    fn trapezoid_progress_runs_from_zero_to_one_monotonically() {
+        for profile in [Trapezoid::new(4.0, 0.5, 0.5), Trapezoid::new(0.01, 0.5, 0.5)] {
+            let mut last = 0.0;
+            for k in 0..=1000 {
+                let s = profile.progress(profile.total_s * k as f64 / 1000.0);
+                assert!(s >= last - 1e-15);
+                last = s;
+            }
+            assert_abs_diff_eq!(last, 1.0, epsilon = 1e-12);
+            assert_abs_diff_eq!(profile.progress(0.5 * profile.total_s), 0.5, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn without_errors_the_true_return_pose_is_the_start_pose() {
+        for laps in ["cw", "ccw"] {
+            let sim = simulate(&noise_free(laps)).unwrap();
+            let end = final_pose(&sim);
+            assert_abs_diff_eq!(end.translation.x, 0.0, epsilon = 1e-9);
+            assert_abs_diff_eq!(end.translation.y, 0.0, epsilon = 1e-9);
+            assert_abs_diff_eq!(wrap_angle_rad(heading_rad(&end)), 0.0, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn with_e_b_alone_every_corner_turns_90_over_e_b_degrees() {
+        let config = SimConfig {
+            e_b: 1.01,
+            corner_pause_s: 1.0,
+            ..noise_free("ccw")
+        };
+        let sim = simulate(&config).unwrap();
+        // Headings while paused after each turn: k * 90 / E_b degrees.
+        let expected: Vec<f64> = (1..=4).map(|k| k as f64 * 90.0 / 1.01).collect();
+        let mut plateaus = Vec::new();
+        let mut previous = f64::NAN;
+        let mut unwrapped = 0.0;
+        for sample in &sim.ground_truth {
+            let h = heading_rad(&sample.pose_in_world);
+            if previous.is_finite() {
+                unwrapped += wrap_angle_rad(h - previous);
+            }
+            previous = h;
+            let deg = unwrapped.to_degrees();
+            if let Some(&target) = expected.get(plateaus.len())
+                && (deg - target).abs() < 1e-9
+            {
+                plateaus.push(deg);
+            }
+        }
+        assert_eq!(plateaus.len(), 4, "headings reached: {plateaus:?}");
+    }
+
+    #[test]
+    fn the_nominal_odometry_closes_the_square() {
+        let config = SimConfig {
+            e_d: 1.001,
+            e_b: 1.01,
+            ..noise_free("cw")
+        };
+        let sim = simulate(&config).unwrap();
+        let (pose, heading) = crate::odometry::integrate(
+            crate::odometry::OdometryParams::nominal(&sim.robot),
+            &sim.encoders,
+        );
+        // Only tick quantisation separates it from the start.
+        let tick_m = PI * 0.15 / 8192.0;
+        assert!(pose.translation.vector.norm() < 5.0 * tick_m, "{pose}");
+        assert_abs_diff_eq!(heading, -2.0 * PI, epsilon = 4.0 * tick_m / 0.34);
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_samples() {
+        let config = SimConfig {
+            ground_truth_noise_m: 0.001,
+            slip_per_leg: 0.001,
+            ..noise_free("cw,ccw")
+        };
+        let a = simulate(&config).unwrap();
+        let b = simulate(&config).unwrap();
+        assert_eq!(a.encoders, b.encoders);
+        assert_eq!(a.ground_truth, b.ground_truth);
+        let c = simulate(&SimConfig { seed: 2, ..config }).unwrap();
+        assert_ne!(a.ground_truth, c.ground_truth);
+    }
+
+    #[test]
+    fn counters_wrap_when_asked() {
+        let config = SimConfig {
+            counter_bits: Some(16),
+            initial_ticks: 65_000,
+            ..noise_free("cw")
+        };
+        let sim = simulate(&config).unwrap();
+        assert!(sim.encoders.iter().all(|s| (0..65_536).contains(&s.left_ticks)));
+        assert!(sim.encoders.windows(2).any(|w| w[1].left_ticks < w[0].left_ticks));
+    }
+
+    #[test]
+    fn carrying_moves_the_truth_while_the_encoders_stand_still() {
+        let config = SimConfig {
+            e_b: 1.05,
+            carry_back: true,
+            ..noise_free("cw,cw")
+        };
+        let sim = simulate(&config).unwrap();
+        let end = final_pose(&sim);
+        // Back at the start after each lap, up to the last lap's own error.
+        let one_lap = simulate(&SimConfig { carry_back: false, ..noise_free("cw") }.clone_with_e_b(1.05)).unwrap();
+        let one = final_pose(&one_lap);
+        assert_abs_diff_eq!(end.translation.x, one.translation.x, epsilon = 1e-9);
+        assert_abs_diff_eq!(end.translation.y, one.translation.y, epsilon = 1e-9);
+    }
+
+    impl SimConfig {
+        fn clone_with_e_b(mut self, e_b: f64) -> Self {
+            self.e_b = e_b;
+            self
+        }
+    }
+}
