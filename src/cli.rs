@@ -6,11 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use umbmark::{
-    pipeline::CalibrateOptions,
-    read::SelectOptions,
-    simulate::SimConfig,
-};
+use umbmark::{pipeline::CalibrateOptions, read::SelectOptions, simulate::SimConfig};
 
 /// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
 #[derive(Debug, Parser)]
@@ -35,7 +31,7 @@ pub enum Command {
     /// Show what an MCAP file holds and which channels umbmark would use.
     Info(InfoArgs),
     /// Simulate a robot driving the UMBmark square; write an MCAP recording.
-    Simulate(SimulateArgs),
+    Simulate(Box<SimulateArgs>),
 }
 
 /// Which channels and parameters to use.
@@ -213,10 +209,28 @@ impl SimulateArgs {
             )*};
         }
         set!(
-            laps, e_d, e_b, e_s, wheelbase_m, wheel_diameter_m, ticks_per_rev, square_side_m,
-            initial_ticks, speed_mps, turn_rate_dps, accel_mps2, encoder_hz, ground_truth_hz,
-            ground_truth_noise_m, ground_truth_noise_rad, slip_per_leg, slip_per_turn,
-            bump_loss_m, corner_pause_s, lap_pause_s, seed
+            laps,
+            e_d,
+            e_b,
+            e_s,
+            wheelbase_m,
+            wheel_diameter_m,
+            ticks_per_rev,
+            square_side_m,
+            initial_ticks,
+            speed_mps,
+            turn_rate_dps,
+            accel_mps2,
+            encoder_hz,
+            ground_truth_hz,
+            ground_truth_noise_m,
+            ground_truth_noise_rad,
+            slip_per_leg,
+            slip_per_turn,
+            bump_loss_m,
+            corner_pause_s,
+            lap_pause_s,
+            seed
         );
         if self.counter_bits.is_some() {
             config.counter_bits = self.counter_bits;
@@ -234,11 +248,23 @@ mod tests {
     #[test]
     fn parses_calibrate() {
         let cli = Cli::try_parse_from([
-            "umbmark", "calibrate", "a.mcap", "b.mcap", "--robot", "r.toml", "--encoders", "/enc",
-            "--bumps", "c.mcap", "--out", "o",
+            "umbmark",
+            "calibrate",
+            "a.mcap",
+            "b.mcap",
+            "--robot",
+            "r.toml",
+            "--encoders",
+            "/enc",
+            "--bumps",
+            "c.mcap",
+            "--out",
+            "o",
         ])
         .unwrap();
-        let Command::Calibrate(args) = cli.command else { panic!("not calibrate") };
+        let Command::Calibrate(args) = cli.command else {
+            panic!("not calibrate")
+        };
         assert_eq!(args.inputs.len(), 2);
         assert_eq!(args.bumps, vec![PathBuf::from("c.mcap")]);
         let options = CalibrateOptions::from(&args);
@@ -251,21 +277,40 @@ mod tests {
     fn parses_info() {
         let cli = Cli::try_parse_from(["umbmark", "-v", "info", "a.mcap", "--json"]).unwrap();
         assert_eq!(cli.verbose, 1);
-        let Command::Info(args) = cli.command else { panic!("not info") };
+        let Command::Info(args) = cli.command else {
+            panic!("not info")
+        };
         assert!(args.json);
     }
 
     #[test]
     fn parses_simulate_and_applies_flags_over_the_config() {
         let cli = Cli::try_parse_from([
-            "umbmark", "simulate", "-o", "x.mcap", "--e-d", "1.001", "--laps", "cw", "--carry-back",
-            "--initial-ticks", "-5",
+            "umbmark",
+            "simulate",
+            "-o",
+            "x.mcap",
+            "--e-d",
+            "1.001",
+            "--laps",
+            "cw",
+            "--carry-back",
+            "--initial-ticks",
+            "-5",
         ])
         .unwrap();
-        let Command::Simulate(args) = cli.command else { panic!("not simulate") };
-        let mut config = SimConfig { e_b: 1.01, ..SimConfig::default() };
+        let Command::Simulate(args) = cli.command else {
+            panic!("not simulate")
+        };
+        let mut config = SimConfig {
+            e_b: 1.01,
+            ..SimConfig::default()
+        };
         args.apply(&mut config);
-        assert_eq!((config.e_d, config.e_b, config.laps.as_str()), (1.001, 1.01, "cw"));
+        assert_eq!(
+            (config.e_d, config.e_b, config.laps.as_str()),
+            (1.001, 1.01, "cw")
+        );
         assert!(config.carry_back);
         assert_eq!(config.initial_ticks, -5);
     }

@@ -125,10 +125,12 @@ impl RawParams {
 
     /// Adds the keys of a TOML file's top level; they replace earlier values.
     pub fn add_toml(&mut self, path: PathBuf, text: &str) -> Result<()> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Toml {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Toml {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
         let source = Source::Toml { path: path.clone() };
         self.looked_in.push(source.to_string());
         for (key, value) in table {
@@ -168,7 +170,11 @@ impl RawParams {
         let Some(entry) = self.values.get(key) else {
             return Ok(None);
         };
-        let value: f64 = entry.0.trim().parse().map_err(|_| self.invalid(key, "not a number"))?;
+        let value: f64 = entry
+            .0
+            .trim()
+            .parse()
+            .map_err(|_| self.invalid(key, "not a number"))?;
         if !value.is_finite() {
             return Err(self.invalid(key, "not a finite number"));
         }
@@ -183,14 +189,15 @@ impl RawParams {
     }
 
     fn positive(&self, key: &'static str) -> Result<f64> {
-        self.optional_positive(key)?.ok_or_else(|| ConfigError::Missing {
-            key,
-            looked_in: if self.looked_in.is_empty() {
-                "no metadata record umbmark.robot and no --robot file".to_string()
-            } else {
-                self.looked_in.join("; ")
-            },
-        })
+        self.optional_positive(key)?
+            .ok_or_else(|| ConfigError::Missing {
+                key,
+                looked_in: if self.looked_in.is_empty() {
+                    "no metadata record umbmark.robot and no --robot file".to_string()
+                } else {
+                    self.looked_in.join("; ")
+                },
+            })
     }
 
     fn counter_bits(&self) -> Result<Option<u32>> {
@@ -220,7 +227,10 @@ impl RobotParams {
     pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let mut values = BTreeMap::from([
             ("wheelbase_m".to_string(), self.wheelbase_m.to_string()),
-            ("wheel_diameter_m".to_string(), self.wheel_diameter_m.to_string()),
+            (
+                "wheel_diameter_m".to_string(),
+                self.wheel_diameter_m.to_string(),
+            ),
             ("ticks_per_rev".to_string(), self.ticks_per_rev.to_string()),
         ]);
         if let Some(side) = self.square_side_m {
@@ -255,8 +265,11 @@ mod tests {
     fn toml_overrides_metadata_key_by_key() {
         let mut raw = RawParams::default();
         raw.add_metadata("run.mcap".into(), &metadata(GOOD));
-        raw.add_toml("robot.toml".into(), "wheelbase_m = 0.336\ncounter_bits = \"16\"\n")
-            .unwrap();
+        raw.add_toml(
+            "robot.toml".into(),
+            "wheelbase_m = 0.336\ncounter_bits = \"16\"\n",
+        )
+        .unwrap();
         let params = raw.resolve().unwrap();
         assert_eq!(params.wheelbase_m, 0.336);
         assert_eq!(params.wheel_diameter_m, 0.15);
@@ -283,12 +296,16 @@ mod tests {
         );
         let message = raw.resolve().unwrap_err().to_string();
         assert!(message.contains("wheelbase_m"), "{message}");
-        assert!(message.contains("metadata record umbmark.robot of run.mcap"), "{message}");
+        assert!(
+            message.contains("metadata record umbmark.robot of run.mcap"),
+            "{message}"
+        );
         assert!(message.contains("not a number"), "{message}");
 
         let mut raw = RawParams::default();
         raw.add_metadata("run.mcap".into(), &metadata(GOOD));
-        raw.add_toml("robot.toml".into(), "wheel_diameter_m = -0.15").unwrap();
+        raw.add_toml("robot.toml".into(), "wheel_diameter_m = -0.15")
+            .unwrap();
         let message = raw.resolve().unwrap_err().to_string();
         assert!(message.contains("wheel_diameter_m"), "{message}");
         assert!(message.contains("TOML file robot.toml"), "{message}");
@@ -300,7 +317,10 @@ mod tests {
         let mut raw = RawParams::default();
         raw.add_metadata("run.mcap".into(), &metadata(&GOOD[..2]));
         let message = raw.resolve().unwrap_err().to_string();
-        assert!(message.contains("missing robot parameter ticks_per_rev"), "{message}");
+        assert!(
+            message.contains("missing robot parameter ticks_per_rev"),
+            "{message}"
+        );
         assert!(message.contains("run.mcap"), "{message}");
     }
 

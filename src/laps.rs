@@ -15,11 +15,7 @@
 
 use std::collections::VecDeque;
 
-use crate::{
-    odometry::OdometryParams,
-    samples::EncoderSample,
-    umbmark::Direction,
-};
+use crate::{odometry::OdometryParams, samples::EncoderSample, umbmark::Direction};
 
 /// Tolerances of the segmentation.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -110,6 +106,31 @@ struct Movement {
 }
 
 impl Movement {
+    /// Adds one interval's wheel travel to the primitive of its kind.
+    fn add(&mut self, left_m: f64, right_m: f64, wheelbase_m: f64) {
+        let distance_m = 0.5 * (left_m + right_m);
+        let turn_rad = (right_m - left_m) / wheelbase_m;
+        if distance_m == 0.0 && turn_rad == 0.0 {
+            return;
+        }
+        let kind = if (turn_rad * 0.5 * wheelbase_m).abs() > distance_m.abs() {
+            Kind::Turn
+        } else {
+            Kind::Leg
+        };
+        match self.primitives.last_mut() {
+            Some(p) if p.kind == kind => {
+                p.distance_m += distance_m;
+                p.turn_rad += turn_rad;
+            }
+            _ => self.primitives.push(Primitive {
+                kind,
+                distance_m,
+                turn_rad,
+            }),
+        }
+    }
+
     fn start_ns(&self) -> i64 {
         self.samples.first().map_or(0, |s| s.time_ns)
     }
@@ -170,12 +191,16 @@ impl Segmenter {
         let dt_s = (sample.time_ns - last.time_ns) as f64 * 1e-9;
         let (left_m, right_m) = self.params.wheel_travel_m(&last, &sample);
         // At least one count of either wheel is jitter, not motion.
-        let tick_m = self.params.left_m_per_tick.max(self.params.right_m_per_tick);
+        let tick_m = self
+            .params
+            .left_m_per_tick
+            .max(self.params.right_m_per_tick);
         let still_m = (self.options.still_speed_mps * dt_s).max(1.01 * tick_m);
         if left_m.abs() <= still_m && right_m.abs() <= still_m {
             let since = *self.still_since.get_or_insert(last);
             if let Some(movement) = &mut self.moving {
                 movement.samples.push(sample);
+                movement.add(left_m, right_m, self.params.wheelbase_m);
                 if (sample.time_ns - since.time_ns) as f64 * 1e-9 >= self.options.min_rest_s {
                     self.end_movement(since.time_ns);
                 }
@@ -188,30 +213,16 @@ impl Segmenter {
             primitives: Vec::new(),
         });
         moving.samples.push(sample);
-        let distance_m = 0.5 * (left_m + right_m);
-        let turn_rad = (right_m - left_m) / self.params.wheelbase_m;
-        let kind = if (turn_rad * 0.5 * self.params.wheelbase_m).abs() > distance_m.abs() {
-            Kind::Turn
-        } else {
-            Kind::Leg
-        };
-        match moving.primitives.last_mut() {
-            Some(p) if p.kind == kind => {
-                p.distance_m += distance_m;
-                p.turn_rad += turn_rad;
-            }
-            _ => moving.primitives.push(Primitive {
-                kind,
-                distance_m,
-                turn_rad,
-            }),
-        }
+        moving.add(left_m, right_m, self.params.wheelbase_m);
     }
 
     /// Ends the stream: a lap under way is judged as it stands.
     pub fn finish(mut self) -> Vec<Found> {
         if self.moving.is_some() {
-            let end = self.still_since.or(self.last).map_or(i64::MAX, |s| s.time_ns);
+            let end = self
+                .still_since
+                .or(self.last)
+                .map_or(i64::MAX, |s| s.time_ns);
             self.end_movement(end);
         }
         while let Some(first) = self.candidate.front() {
@@ -313,7 +324,11 @@ impl Segmenter {
             .iter()
             .flat_map(|m| m.primitives.iter().copied())
             .collect();
-        let primitives = merge_small(&primitives, self.min_leg_m(), self.options.min_primitive_share);
+        let primitives = merge_small(
+            &primitives,
+            self.min_leg_m(),
+            self.options.min_primitive_share,
+        );
         let o = &self.options;
         let quarter = std::f64::consts::FRAC_PI_2;
         let mut sign = 0.0;
@@ -392,9 +407,18 @@ impl Segmenter {
                 "four legs and turns that do not close: the odometry ends {gap:.3} m from the start"
             ));
         }
-        let turns: Vec<f64> = primitives.iter().skip(1).step_by(2).map(|p| p.turn_rad).collect();
+        let turns: Vec<f64> = primitives
+            .iter()
+            .skip(1)
+            .step_by(2)
+            .map(|p| p.turn_rad)
+            .collect();
         Verdict::Lap {
-            direction: if sign > 0.0 { Direction::Ccw } else { Direction::Cw },
+            direction: if sign > 0.0 {
+                Direction::Ccw
+            } else {
+                Direction::Cw
+            },
             legs_m: [legs[0], legs[1], legs[2], legs[3]],
             turns_rad: [turns[0], turns[1], turns[2], turns[3]],
         }

@@ -82,7 +82,8 @@ fn simulate(args: &SimulateArgs) -> Result<Outcome> {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
-            toml::from_str(&text).with_context(|| format!("invalid simulator config {}", path.display()))?
+            toml::from_str(&text)
+                .with_context(|| format!("invalid simulator config {}", path.display()))?
         }
         None => simulate::SimConfig::default(),
     };
@@ -117,8 +118,16 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
         if summary.cut.is_some() && outcome == Outcome::Success {
             outcome = Outcome::Partial;
         }
-        let encoders = read::select_role(&summary, Role::WheelEncoder, select.encoders_topic.as_deref());
-        let truth = read::select_role(&summary, Role::GroundTruth, select.ground_truth_topic.as_deref());
+        let encoders = read::select_role(
+            &summary,
+            Role::WheelEncoder,
+            select.encoders_topic.as_deref(),
+        );
+        let truth = read::select_role(
+            &summary,
+            Role::GroundTruth,
+            select.ground_truth_topic.as_deref(),
+        );
         if args.json {
             json.push(serde_json::json!({
                 "summary": summary,
@@ -143,14 +152,20 @@ fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
         .inputs
         .par_iter()
         .map(|path| {
-            let mut inputs = vec![Input { path: path.clone(), bumps: false }];
-            inputs.extend(args.bumps.iter().map(|path| Input { path: path.clone(), bumps: true }));
+            let mut inputs = vec![Input {
+                path: path.clone(),
+                bumps: false,
+            }];
+            inputs.extend(args.bumps.iter().map(|path| Input {
+                path: path.clone(),
+                bumps: true,
+            }));
             pipeline::calibrate(&inputs, &options).map_err(anyhow::Error::from)
         })
         .collect();
     let mut outcomes = Vec::new();
     let mut stdout = std::io::stdout().lock();
-    for ((path, stem), run) in args.inputs.iter().zip(&stems).zip(runs) {
+    for (stem, run) in stems.iter().zip(runs) {
         let outcome = (|| -> Result<Outcome> {
             let calibration = run?;
             let folder = args.out.join(stem);
@@ -159,10 +174,14 @@ fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
             write::write_file(&report_path, Report::new(&calibration).to_json().as_bytes())?;
             report::summary(&calibration, &mut stdout)?;
             writeln!(stdout, "  report: {}", report_path.display())?;
-            Ok(if calibration.lost_something() { Outcome::Partial } else { Outcome::Success })
+            Ok(if calibration.lost_something() {
+                Outcome::Partial
+            } else {
+                Outcome::Success
+            })
         })()
         .unwrap_or_else(|error| {
-            eprintln!("error: {:#}", error.context(format!("calibrating {}", path.display())));
+            eprintln!("error: {error:#}");
             Outcome::Failure
         });
         outcomes.push(outcome);

@@ -66,7 +66,11 @@ mod tests {
         for yaw in [-3.0, -1.0, 0.0, 0.7, 3.1] {
             let [x, y, z, w] = quaternion_from_yaw(yaw);
             let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
-            assert_abs_diff_eq!(heading_rad(&planar_from_3d(0.0, 0.0, &q)), yaw, epsilon = 1e-12);
+            assert_abs_diff_eq!(
+                heading_rad(&planar_from_3d(0.0, 0.0, &q)),
+                yaw,
+                epsilon = 1e-12
+            );
         }
     }
 

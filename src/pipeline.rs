@@ -267,12 +267,20 @@ impl GroundTruthTrack {
             ));
         }
         let fraction = (time_ns - before.time_ns) as f64 / gap_ns as f64;
-        Ok(interpolate(&before.pose_in_world, &next.pose_in_world, fraction))
+        Ok(interpolate(
+            &before.pose_in_world,
+            &next.pose_in_world,
+            fraction,
+        ))
     }
 }
 
 /// The return error `absolute - calculated` of a lap, in the lap-start frame.
-pub fn return_error(absolute_in_lap: &Pose2, calculated_in_lap: &Pose2, calculated_turn_rad: f64) -> ReturnError {
+pub fn return_error(
+    absolute_in_lap: &Pose2,
+    calculated_in_lap: &Pose2,
+    calculated_turn_rad: f64,
+) -> ReturnError {
     ReturnError {
         x_m: absolute_in_lap.translation.x - calculated_in_lap.translation.x,
         y_m: absolute_in_lap.translation.y - calculated_in_lap.translation.y,
@@ -284,8 +292,8 @@ pub fn return_error(absolute_in_lap: &Pose2, calculated_in_lap: &Pose2, calculat
 /// against the ground truth, streaming.
 pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputResult> {
     let summary = read::summarize(&input.path)?;
-    let robot = robot_params(&summary, options.robot_file.as_deref())?;
     let selection = read::select_channels(&summary, &options.select)?;
+    let robot = robot_params(&summary, options.robot_file.as_deref())?;
     let bumps = input.bumps || is_bump_recording(&summary);
     let nominal = OdometryParams::nominal(&robot);
 
@@ -297,7 +305,10 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     let mut pending: Vec<LapWindow> = Vec::new();
     let mut laps = Vec::new();
     let mut skipped = Vec::new();
-    let measure = |window: LapWindow, truth: &GroundTruthTrack, laps: &mut Vec<_>, skipped: &mut Vec<Skipped>| {
+    let measure = |window: LapWindow,
+                   truth: &GroundTruthTrack,
+                   laps: &mut Vec<_>,
+                   skipped: &mut Vec<Skipped>| {
         match measure_lap(&input.path, bumps, window, truth, nominal) {
             Ok(lap) => laps.push(lap),
             Err(stretch) => skipped.push(stretch),
@@ -367,8 +378,12 @@ fn measure_lap(
         end_time_ns: window.end_time_ns,
         reason: format!("{} lap: {reason}", window.direction),
     };
-    let start_in_world = truth.at(window.start_time_ns).map_err(|r| skip(format!("at its start, {r}")))?;
-    let end_in_world = truth.at(window.end_time_ns).map_err(|r| skip(format!("at its end, {r}")))?;
+    let start_in_world = truth
+        .at(window.start_time_ns)
+        .map_err(|r| skip(format!("at its start, {r}")))?;
+    let end_in_world = truth
+        .at(window.end_time_ns)
+        .map_err(|r| skip(format!("at its end, {r}")))?;
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
@@ -410,7 +425,10 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         }
     }
     let mut warnings = Vec::new();
-    let mut laps: Vec<MeasuredLap> = results.iter().flat_map(|r| r.laps.iter().cloned()).collect();
+    let mut laps: Vec<MeasuredLap> = results
+        .iter()
+        .flat_map(|r| r.laps.iter().cloned())
+        .collect();
     let skipped: Vec<SkippedStretch> = results
         .iter()
         .flat_map(|r| {
@@ -489,7 +507,12 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         robot.wheelbase_m,
         robot.wheel_diameter_m,
     );
-    let corrected = OdometryParams::corrected(&robot, correction.c_l, correction.c_r, correction.wheelbase_m);
+    let corrected = OdometryParams::corrected(
+        &robot,
+        correction.c_l,
+        correction.c_r,
+        correction.wheelbase_m,
+    );
     laps.par_iter_mut().for_each(|lap| {
         let (calculated, turn) = integrate(corrected, &lap.window.encoders);
         lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));

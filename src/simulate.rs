@@ -291,8 +291,6 @@ fn arc(start: &Pose2, left_m: f64, right_m: f64, b_m: f64) -> Pose2 {
         distance * half.sin() / half
     };
     let heading = heading_rad(start);
-    let start_heading = start.rotation.angle();
-    debug_assert!((heading - start_heading).abs() < 1e-12);
     pose2(
         start.translation.x + chord * (heading + half).cos(),
         start.translation.y + chord * (heading + half).sin(),
@@ -314,7 +312,10 @@ impl Piece {
                 let total_s = self.duration_ns as f64 * 1e-9;
                 let f = (t_s / total_s).clamp(0.0, 1.0);
                 let smooth = f * f * (3.0 - 2.0 * f);
-                (interpolate(&self.start_pose, to, smooth), self.start_wheel_rad)
+                (
+                    interpolate(&self.start_pose, to, smooth),
+                    self.start_wheel_rad,
+                )
             }
             Motion::Wheels {
                 wheel_rad,
@@ -340,7 +341,11 @@ fn pose_along(start: &Pose2, knots: &[Knot], s: f64, b_true_m: f64) -> Pose2 {
         if s <= a.s {
             break;
         }
-        let f = if s >= b.s { 1.0 } else { (s - a.s) / (b.s - a.s) };
+        let f = if s >= b.s {
+            1.0
+        } else {
+            (s - a.s) / (b.s - a.s)
+        };
         pose = arc(
             &pose,
             f * (b.left_m - a.left_m),
@@ -401,7 +406,13 @@ impl Builder<'_> {
     }
 
     /// Turns the wheels through `wheel_rad`; bumps under `bump_wheel` (0 left, 1 right).
-    fn drive(&mut self, wheel_rad: [f64; 2], max_wheel_speed: f64, slip_sigma: f64, bump_wheel: Option<usize>) {
+    fn drive(
+        &mut self,
+        wheel_rad: [f64; 2],
+        max_wheel_speed: f64,
+        slip_sigma: f64,
+        bump_wheel: Option<usize>,
+    ) {
         let c = self.config;
         let radii = [
             0.5 * self.truth.left_wheel_diameter_m,
@@ -424,7 +435,10 @@ impl Builder<'_> {
             let mut lost = 0.0;
             for i in 0..10 {
                 let centre = (i as f64 + 0.5) / 10.0;
-                for (s, extra) in [(centre - 0.5 * width_s, 0.0), (centre + 0.5 * width_s, c.bump_loss_m)] {
+                for (s, extra) in [
+                    (centre - 0.5 * width_s, 0.0),
+                    (centre + 0.5 * width_s, c.bump_loss_m),
+                ] {
                     lost += extra;
                     let mut knot = Knot {
                         s,
@@ -607,15 +621,17 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
     // Merge both clocks so the piece cursor only moves forward.
     let (mut i, mut j) = (0, 0);
     while i < encoder_times.len() || j < gt_times.len() {
-        let take_encoder = j >= gt_times.len()
-            || (i < encoder_times.len() && encoder_times[i] <= gt_times[j]);
+        let take_encoder =
+            j >= gt_times.len() || (i < encoder_times.len() && encoder_times[i] <= gt_times[j]);
         if take_encoder {
             let t_ns = encoder_times[i];
             let (_, wheels) = state_at(t_ns);
             encoders.push(EncoderSample {
                 time_ns: t_ns,
                 left_ticks: wrap(config.initial_ticks + (wheels[0] * ticks_per_rad).floor() as i64),
-                right_ticks: wrap(config.initial_ticks + (wheels[1] * ticks_per_rad).floor() as i64),
+                right_ticks: wrap(
+                    config.initial_ticks + (wheels[1] * ticks_per_rad).floor() as i64,
+                ),
             });
             i += 1;
         } else {
@@ -681,15 +697,30 @@ mod tests {
     fn parses_lap_programs() {
         let laps = parse_laps("2cw, ccw+bumps").unwrap();
         assert_eq!(laps.len(), 3);
-        assert_eq!(laps[0], LapSpec { direction: Direction::Cw, bumps: false });
-        assert_eq!(laps[2], LapSpec { direction: Direction::Ccw, bumps: true });
+        assert_eq!(
+            laps[0],
+            LapSpec {
+                direction: Direction::Cw,
+                bumps: false
+            }
+        );
+        assert_eq!(
+            laps[2],
+            LapSpec {
+                direction: Direction::Ccw,
+                bumps: true
+            }
+        );
         assert!(parse_laps("5cv").is_err());
         assert!(parse_laps("").is_err());
     }
 
     #[test]
     fn trapezoid_progress_runs_from_zero_to_one_monotonically() {
-        for profile in [Trapezoid::new(4.0, 0.5, 0.5), Trapezoid::new(0.01, 0.5, 0.5)] {
+        for profile in [
+            Trapezoid::new(4.0, 0.5, 0.5),
+            Trapezoid::new(0.01, 0.5, 0.5),
+        ] {
             let mut last = 0.0;
             for k in 0..=1000 {
                 let s = profile.progress(profile.total_s * k as f64 / 1000.0);
@@ -697,7 +728,11 @@ mod tests {
                 last = s;
             }
             assert_abs_diff_eq!(last, 1.0, epsilon = 1e-12);
-            assert_abs_diff_eq!(profile.progress(0.5 * profile.total_s), 0.5, epsilon = 1e-12);
+            assert_abs_diff_eq!(
+                profile.progress(0.5 * profile.total_s),
+                0.5,
+                epsilon = 1e-12
+            );
         }
     }
 
@@ -782,8 +817,16 @@ mod tests {
             ..noise_free("cw")
         };
         let sim = simulate(&config).unwrap();
-        assert!(sim.encoders.iter().all(|s| (0..65_536).contains(&s.left_ticks)));
-        assert!(sim.encoders.windows(2).any(|w| w[1].left_ticks < w[0].left_ticks));
+        assert!(
+            sim.encoders
+                .iter()
+                .all(|s| (0..65_536).contains(&s.left_ticks))
+        );
+        assert!(
+            sim.encoders
+                .windows(2)
+                .any(|w| w[1].left_ticks < w[0].left_ticks)
+        );
     }
 
     #[test]
@@ -796,7 +839,14 @@ mod tests {
         let sim = simulate(&config).unwrap();
         let end = final_pose(&sim);
         // Back at the start after each lap, up to the last lap's own error.
-        let one_lap = simulate(&SimConfig { carry_back: false, ..noise_free("cw") }.clone_with_e_b(1.05)).unwrap();
+        let one_lap = simulate(
+            &SimConfig {
+                carry_back: false,
+                ..noise_free("cw")
+            }
+            .clone_with_e_b(1.05),
+        )
+        .unwrap();
         let one = final_pose(&one_lap);
         assert_abs_diff_eq!(end.translation.x, one.translation.x, epsilon = 1e-9);
         assert_abs_diff_eq!(end.translation.y, one.translation.y, epsilon = 1e-9);

@@ -9,7 +9,9 @@
 use std::fmt;
 
 /// The direction a lap was driven in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Direction {
     /// Clockwise: the robot turns right, heading decreases.
@@ -282,7 +284,9 @@ impl Nonsystematic {
             if runs.is_empty() {
                 0.0
             } else {
-                runs.iter().map(|e| (e.theta_rad - mean_rad).abs()).sum::<f64>()
+                runs.iter()
+                    .map(|e| (e.theta_rad - mean_rad).abs())
+                    .sum::<f64>()
                     / runs.len() as f64
             }
         };
@@ -382,7 +386,11 @@ mod tests {
         assert_eq!(Rotations::of(&dir(0.05), &dir(0.05)).kind(), ErrorKind::B);
         let both = Rotations::of(&dir(0.109), &dir(-0.015));
         assert_eq!(both.kind(), ErrorKind::Both);
-        assert_abs_diff_eq!(both.total_rotation_cw_deg, -360.0 + 0.109_f64.to_degrees(), epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            both.total_rotation_cw_deg,
+            -360.0 + 0.109_f64.to_degrees(),
+            epsilon = 1e-9
+        );
     }
 
     #[test]
@@ -393,18 +401,31 @@ mod tests {
         assert_abs_diff_eq!(second.wheelbase_m, 0.34 * 1.01 * 0.995, epsilon = 1e-12);
         let mean = 0.5 * (second.left_wheel_diameter_m + second.right_wheel_diameter_m);
         assert_abs_diff_eq!(mean, 0.15, epsilon = 1e-12);
-        assert_abs_diff_eq!(second.c_l * 0.15, second.left_wheel_diameter_m, epsilon = 1e-12);
+        assert_abs_diff_eq!(
+            second.c_l * 0.15,
+            second.left_wheel_diameter_m,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
     fn nonsystematic_error_measures_spread_against_the_bump_free_mean() {
         let systematic = Figures::compute(
-            &[ReturnError { theta_rad: 0.01, ..at(0.0, 0.0) }],
-            &[ReturnError { theta_rad: -0.02, ..at(0.0, 0.0) }],
+            &[ReturnError {
+                theta_rad: 0.01,
+                ..at(0.0, 0.0)
+            }],
+            &[ReturnError {
+                theta_rad: -0.02,
+                ..at(0.0, 0.0)
+            }],
             4.0,
             0.34,
         );
-        let bump = |theta_rad| ReturnError { theta_rad, ..at(0.0, 0.0) };
+        let bump = |theta_rad| ReturnError {
+            theta_rad,
+            ..at(0.0, 0.0)
+        };
         let n = Nonsystematic::compute(&[bump(0.05), bump(0.03)], &[bump(-0.06)], &systematic);
         assert_abs_diff_eq!(n.e_theta_nonsys_avrg_rad, 0.03 + 0.04, epsilon = 1e-12);
         assert_eq!(n.runs, 3);

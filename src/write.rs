@@ -89,11 +89,15 @@ impl AtomicFile {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let temp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".partial")
-            .tempfile_in(folder)
-            .map_err(io)?;
+        let prefix = format!(".{name}.");
+        let mut builder = tempfile::Builder::new();
+        builder.prefix(&prefix).suffix(".partial");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            builder.permissions(fs::Permissions::from_mode(0o644));
+        }
+        let temp = builder.tempfile_in(folder).map_err(io)?;
         Ok(Self {
             destination: destination.to_path_buf(),
             temp,
@@ -131,10 +135,12 @@ impl AtomicFile {
 /// Writes `bytes` to `destination` atomically.
 pub fn write_file(destination: &Path, bytes: &[u8]) -> Result<PathBuf> {
     let mut file = AtomicFile::create(destination)?;
-    file.file().write_all(bytes).map_err(|source| WriteError::Io {
-        path: destination.to_path_buf(),
-        source,
-    })?;
+    file.file()
+        .write_all(bytes)
+        .map_err(|source| WriteError::Io {
+            path: destination.to_path_buf(),
+            source,
+        })?;
     file.commit()
 }
 
@@ -172,7 +178,9 @@ pub fn timestamp(time_ns: i64) -> prost_types::Timestamp {
 
 /// Nanoseconds since the epoch as a Foxglove timestamp (saturating).
 pub fn foxglove_timestamp(time_ns: i64) -> foxglove::messages::Timestamp {
-    let sec = time_ns.div_euclid(1_000_000_000).clamp(0, i64::from(u32::MAX)) as u32;
+    let sec = time_ns
+        .div_euclid(1_000_000_000)
+        .clamp(0, i64::from(u32::MAX)) as u32;
     foxglove::messages::Timestamp::new(sec, time_ns.rem_euclid(1_000_000_000) as u32)
 }
 
@@ -231,7 +239,10 @@ pub fn write_simulation(simulation: &Simulation, destination: &Path) -> Result<P
             .write_metadata(&metadata(
                 TEST_RECORD,
                 BTreeMap::from([
-                    ("bumps".to_string(), if bumps { "10" } else { "0" }.to_string()),
+                    (
+                        "bumps".to_string(),
+                        if bumps { "10" } else { "0" }.to_string(),
+                    ),
                     ("laps".to_string(), simulation.config.laps.clone()),
                 ]),
             ))
@@ -254,7 +265,12 @@ pub fn write_simulation(simulation: &Simulation, destination: &Path) -> Result<P
             )
             .map_err(mcap_error)?;
         let pose_channel = writer
-            .add_channel(pose_schema, GROUND_TRUTH_TOPIC, "protobuf", &BTreeMap::new())
+            .add_channel(
+                pose_schema,
+                GROUND_TRUTH_TOPIC,
+                "protobuf",
+                &BTreeMap::new(),
+            )
             .map_err(mcap_error)?;
 
         let mut buffer = Vec::new();
@@ -299,8 +315,14 @@ pub fn truth_metadata(simulation: &Simulation) -> BTreeMap<String, String> {
         ("e_d".to_string(), t.e_d.to_string()),
         ("e_b".to_string(), t.e_b.to_string()),
         ("e_s".to_string(), t.e_s.to_string()),
-        ("left_wheel_diameter_m".to_string(), t.left_wheel_diameter_m.to_string()),
-        ("right_wheel_diameter_m".to_string(), t.right_wheel_diameter_m.to_string()),
+        (
+            "left_wheel_diameter_m".to_string(),
+            t.left_wheel_diameter_m.to_string(),
+        ),
+        (
+            "right_wheel_diameter_m".to_string(),
+            t.right_wheel_diameter_m.to_string(),
+        ),
         ("wheelbase_m".to_string(), t.wheelbase_m.to_string()),
         ("seed".to_string(), t.seed.to_string()),
     ])

@@ -79,7 +79,9 @@ pub enum ReadError {
         candidates: Vec<String>,
     },
     /// The requested topic exists but its schema is not one umbmark reads for the role.
-    #[error("{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})")]
+    #[error(
+        "{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})"
+    )]
     UnsupportedSchema {
         /// The file.
         path: PathBuf,
@@ -296,12 +298,14 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
                 }
             }
             Record::Metadata(metadata) => summary.metadata.push((metadata.name, metadata.metadata)),
-            Record::Attachment { header, data, .. } => summary.attachments.push(AttachmentSummary {
-                name: header.name,
-                media_type: header.media_type,
-                size_bytes: data.len() as u64,
-                log_time_ns: header.log_time,
-            }),
+            Record::Attachment { header, data, .. } => {
+                summary.attachments.push(AttachmentSummary {
+                    name: header.name,
+                    media_type: header.media_type,
+                    size_bytes: data.len() as u64,
+                    log_time_ns: header.log_time,
+                })
+            }
             _ => {}
         }
         Ok(Flow::Continue)
@@ -363,7 +367,11 @@ pub struct SelectOptions {
 /// Chooses the encoder and ground-truth channels of a recording.
 pub fn select_channels(summary: &RecordingSummary, options: &SelectOptions) -> Result<Selection> {
     Ok(Selection {
-        encoders: select_role(summary, Role::WheelEncoder, options.encoders_topic.as_deref())?,
+        encoders: select_role(
+            summary,
+            Role::WheelEncoder,
+            options.encoders_topic.as_deref(),
+        )?,
         ground_truth: select_role(
             summary,
             Role::GroundTruth,
@@ -384,7 +392,11 @@ pub fn select_role(
     let mut by_topic: BTreeMap<&str, Vec<&ChannelSummary>> = BTreeMap::new();
     match topic {
         Some(topic) => {
-            let on_topic: Vec<_> = summary.channels.iter().filter(|c| c.topic == topic).collect();
+            let on_topic: Vec<_> = summary
+                .channels
+                .iter()
+                .filter(|c| c.topic == topic)
+                .collect();
             let Some(first) = on_topic.first() else {
                 return Err(ReadError::NoChannel {
                     path: summary.path.clone(),

@@ -17,11 +17,7 @@ use crate::{
 /// Quaternions shorter than this are rejected rather than normalised.
 const MIN_QUATERNION_NORM: f64 = 1e-6;
 
-pub(super) fn decode(
-    kind: ChannelKind,
-    data: &[u8],
-    log_time_ns: i64,
-) -> Result<Sample, String> {
+pub(super) fn decode(kind: ChannelKind, data: &[u8], log_time_ns: i64) -> Result<Sample, String> {
     match kind {
         ChannelKind::WheelEncoders => {
             let message = proto::WheelEncoders::decode(data).map_err(|e| e.to_string())?;

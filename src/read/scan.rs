@@ -95,7 +95,10 @@ pub(crate) fn scan_records(
                     Err(error) => {
                         end.cut = Some(Cut {
                             offset: end.bytes_read,
-                            reason: format!("record with opcode {opcode:#04x}: {}", describe(&error)),
+                            reason: format!(
+                                "record with opcode {opcode:#04x}: {}",
+                                describe(&error)
+                            ),
                         });
                         return Ok(end);
                     }
@@ -133,7 +136,9 @@ fn first_record_error(path: &Path, bytes_read: u64, error: McapError) -> ReadErr
 
 fn describe(error: &McapError) -> String {
     match error {
-        McapError::UnexpectedEof => "the file ends in the middle of a record (unfinished recording?)".into(),
+        McapError::UnexpectedEof => {
+            "the file ends in the middle of a record (unfinished recording?)".into()
+        }
         McapError::UnexpectedEoc => "a chunk ends in the middle of a record".into(),
         other => other.to_string(),
     }

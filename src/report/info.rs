@@ -19,7 +19,11 @@ pub fn write_text(
     out: &mut impl Write,
 ) -> io::Result<()> {
     writeln!(out, "{}", summary.path.display())?;
-    writeln!(out, "  library: {:?}, profile: {:?}", summary.library, summary.profile)?;
+    writeln!(
+        out,
+        "  library: {:?}, profile: {:?}",
+        summary.library, summary.profile
+    )?;
     writeln!(
         out,
         "  messages: {}, from {} to {}{}",
@@ -54,7 +58,11 @@ pub fn write_text(
     }
     writeln!(out, "  attachments: {}", summary.attachments.len())?;
     for a in &summary.attachments {
-        writeln!(out, "    {} ({}, {} bytes)", a.name, a.media_type, a.size_bytes)?;
+        writeln!(
+            out,
+            "    {} ({}, {} bytes)",
+            a.name, a.media_type, a.size_bytes
+        )?;
     }
     let role = |choice: &Result<SelectedChannel, ReadError>| match choice {
         Ok(channel) => channel.topic.clone(),
@@ -63,7 +71,11 @@ pub fn write_text(
     writeln!(out, "  encoders: {}", role(encoders))?;
     writeln!(out, "  ground truth: {}", role(ground_truth))?;
     if let Some(cut) = &summary.cut {
-        writeln!(out, "  damaged: reading stopped at byte {}: {}", cut.offset, cut.reason)?;
+        writeln!(
+            out,
+            "  damaged: reading stopped at byte {}: {}",
+            cut.offset, cut.reason
+        )?;
     }
     Ok(())
 }

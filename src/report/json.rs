@@ -8,7 +8,9 @@ use std::path::PathBuf;
 use crate::{
     config::RobotParams,
     pipeline::{Calibration, SkippedStretch},
-    umbmark::{Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations},
+    umbmark::{
+        Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
+    },
 };
 
 /// Version of the report's layout; raised when keys change meaning.
@@ -147,7 +149,11 @@ impl Report {
         let f = &calibration.figures;
         Self {
             schema_version: SCHEMA_VERSION,
-            input: calibration.inputs.iter().map(|i| i.input.path.clone()).collect(),
+            input: calibration
+                .inputs
+                .iter()
+                .map(|i| i.input.path.clone())
+                .collect(),
             robot: robot_report(
                 &calibration.robot,
                 calibration.square_side_m,

@@ -1,0 +1,324 @@
+//! The `umbmark` binary: commands, files, exit codes.
+
+mod common;
+
+use std::{path::Path, process::Command};
+
+fn umbmark(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_umbmark"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn calibrate_writes_the_report_with_the_documented_keys() {
+    let out = tempfile::tempdir().unwrap();
+    let fixture = common::fixture("umbmark-noisy.mcap");
+    let output = umbmark(&[
+        "calibrate",
+        fixture.to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+    let stdout = text(&output.stdout);
+    assert!(stdout.contains("E_max,syst"), "{stdout}");
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.path().join("umbmark-noisy/report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report["schema_version"], 1);
+    for key in [
+        "input",
+        "robot",
+        "laps",
+        "skipped",
+        "umbmark",
+        "correction",
+        "after_correction",
+        "nonsystematic",
+    ] {
+        assert!(report.get(key).is_some(), "missing {key}");
+    }
+    for key in [
+        "wheelbase_m",
+        "wheel_diameter_m",
+        "ticks_per_rev",
+        "square_side_m",
+    ] {
+        assert!(report["robot"][key].is_number(), "robot.{key}");
+    }
+    let lap = &report["laps"][0];
+    for key in [
+        "index",
+        "direction",
+        "bumps",
+        "start_time_ns",
+        "end_time_ns",
+    ] {
+        assert!(lap.get(key).is_some(), "laps[0].{key}");
+    }
+    for key in ["x_m", "y_m", "theta_rad"] {
+        assert!(lap["error"][key].is_number(), "laps[0].error.{key}");
+    }
+    let u = &report["umbmark"];
+    for direction in ["cw", "ccw"] {
+        for key in ["runs", "x_cg_m", "y_cg_m", "r_cg_m", "theta_avg_rad"] {
+            assert!(u[direction][key].is_number(), "umbmark.{direction}.{key}");
+        }
+    }
+    for key in [
+        "e_max_syst_m",
+        "alpha_deg",
+        "beta_deg",
+        "alpha_y_deg",
+        "beta_y_deg",
+        "radius_m",
+        "e_d",
+        "e_b",
+    ] {
+        assert!(u[key].is_number(), "umbmark.{key}");
+    }
+    assert!(["A", "B", "A+B"].contains(&u["error_type"].as_str().unwrap()));
+    for key in [
+        "wheelbase_m",
+        "left_wheel_diameter_m",
+        "right_wheel_diameter_m",
+        "c_l",
+        "c_r",
+    ] {
+        assert!(report["correction"][key].is_number(), "correction.{key}");
+    }
+    assert!(report["after_correction"]["e_max_syst_m"].is_number());
+    assert!(report["nonsystematic"].is_null());
+}
+
+#[test]
+fn calibrate_with_bumps_reports_the_nonsystematic_figure() {
+    let out = tempfile::tempdir().unwrap();
+    let output = umbmark(&[
+        "calibrate",
+        common::fixture("umbmark-noisy.mcap").to_str().unwrap(),
+        "--bumps",
+        common::fixture("umbmark-bumps.mcap").to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.path().join("umbmark-noisy/report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report["nonsystematic"]["runs"], 10);
+    assert!(
+        report["nonsystematic"]["e_theta_nonsys_avrg_rad"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert_eq!(report["laps"].as_array().unwrap().len(), 20);
+}
+
+#[test]
+fn usage_errors_exit_2_and_bad_files_exit_1() {
+    assert_eq!(umbmark(&["calibrate"]).status.code(), Some(2));
+    assert_eq!(umbmark(&["frobnicate"]).status.code(), Some(2));
+    let dir = tempfile::tempdir().unwrap();
+    let not_mcap = dir.path().join("notes.mcap");
+    std::fs::write(&not_mcap, b"hello, this is not an MCAP file").unwrap();
+    let empty = dir.path().join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    for (path, expected) in [
+        (&not_mcap, "is not an MCAP file"),
+        (&empty, "the file is empty"),
+    ] {
+        let output = umbmark(&[
+            "calibrate",
+            path.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ]);
+        assert_eq!(output.status.code(), Some(1));
+        let stderr = text(&output.stderr);
+        assert!(
+            stderr.contains(expected) && stderr.contains(path.to_str().unwrap()),
+            "{stderr}"
+        );
+    }
+    let output = umbmark(&["info", not_mcap.to_str().unwrap()]);
+    assert_eq!(output.status.code(), Some(1));
+}
+
+#[test]
+fn bad_parameters_name_the_key_and_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("robot.toml");
+    std::fs::write(&robot, "wheelbase_m = 0\n").unwrap();
+    let output = umbmark(&[
+        "calibrate",
+        common::fixture("umbmark-clean.mcap").to_str().unwrap(),
+        "--robot",
+        robot.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("wheelbase_m") && stderr.contains("robot.toml"),
+        "{stderr}"
+    );
+    assert!(
+        !dir.path().join("umbmark-clean").exists(),
+        "no output after an error"
+    );
+}
+
+#[test]
+fn info_shows_channels_metadata_and_the_channels_used() {
+    let output = umbmark(&[
+        "info",
+        common::fixture("umbmark-clean.mcap").to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0));
+    let stdout = text(&output.stdout);
+    for expected in [
+        "/wheel_encoders  umbmark.WheelEncoders [protobuf]  protobuf",
+        "/ground_truth  foxglove.PoseInFrame [protobuf]  protobuf",
+        "50.00 Hz",
+        "20.00 Hz",
+        "umbmark.robot: square_side_m, ticks_per_rev, wheel_diameter_m, wheelbase_m",
+        "umbmark.truth",
+        "encoders: /wheel_encoders",
+        "ground truth: /ground_truth",
+    ] {
+        assert!(
+            stdout.contains(expected),
+            "missing {expected:?} in\n{stdout}"
+        );
+    }
+}
+
+/// `umbmark info` reads every layout another MCAP writer produces, and
+/// `calibrate` refuses each of them (no encoder channel) with exit 1.
+#[test]
+fn info_reads_every_layout_variant_and_calibrate_refuses_them() {
+    let Some(dir) = common::variants_dir() else {
+        return;
+    };
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 168, "variants in {}", dir.display());
+    let out = tempfile::tempdir().unwrap();
+    for path in &files {
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let output = umbmark(&["info", "--json", path.to_str().unwrap()]);
+        assert_eq!(
+            output.status.code(),
+            Some(0),
+            "{name}: {}",
+            text(&output.stderr)
+        );
+        let info: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+        let summary = &info[0]["summary"];
+        let expected_messages = match name.split('-').next().unwrap() {
+            "empty" => 0,
+            "one" => 1,
+            _ => 13,
+        };
+        assert_eq!(summary["message_count"], expected_messages, "{name}");
+        if name.starts_with("mixed") {
+            assert_eq!(
+                summary["attachments"].as_array().unwrap().len(),
+                1,
+                "{name}"
+            );
+            assert_eq!(summary["metadata"].as_array().unwrap().len(), 1, "{name}");
+            assert_eq!(summary["channels"].as_array().unwrap().len(), 2, "{name}");
+        }
+        let output = umbmark(&[
+            "calibrate",
+            path.to_str().unwrap(),
+            "--out",
+            out.path().to_str().unwrap(),
+        ]);
+        assert_eq!(output.status.code(), Some(1), "{name}");
+        let stderr = text(&output.stderr);
+        assert!(
+            stderr.contains("no wheel-encoder channel") && stderr.contains(&name),
+            "{name}: {stderr}"
+        );
+        assert_eq!(stderr.lines().count(), 1, "{name}: one line: {stderr}");
+    }
+}
+
+/// Every fixture regenerates byte for byte from the command in fixtures/README.md.
+#[test]
+fn fixtures_regenerate_byte_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(common::root().join("fixtures")).unwrap() {
+        let config = entry.unwrap().path();
+        if config.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let committed = config.with_extension("mcap");
+        let fresh = dir.path().join(committed.file_name().unwrap());
+        let output = umbmark(&[
+            "simulate",
+            "--config",
+            config.to_str().unwrap(),
+            "-o",
+            fresh.to_str().unwrap(),
+        ]);
+        assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+        assert!(
+            same_bytes(&committed, &fresh),
+            "{} differs from a fresh run",
+            committed.display()
+        );
+        assert!(std::fs::metadata(&committed).unwrap().len() < 2_000_000);
+        checked += 1;
+    }
+    assert!(checked >= 3, "fixtures checked: {checked}");
+}
+
+fn same_bytes(a: &Path, b: &Path) -> bool {
+    std::fs::read(a).unwrap() == std::fs::read(b).unwrap()
+}
+
+#[test]
+fn simulate_prints_the_truth_as_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.mcap");
+    let output = umbmark(&[
+        "simulate",
+        "-o",
+        out.to_str().unwrap(),
+        "--laps",
+        "cw,ccw",
+        "--e-b",
+        "1.02",
+    ]);
+    assert_eq!(output.status.code(), Some(0));
+    let printed: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(printed["truth"]["e_b"], 1.02);
+    assert_eq!(printed["truth"]["laps"].as_array().unwrap().len(), 2);
+    let bad = umbmark(&[
+        "simulate",
+        "-o",
+        out.to_str().unwrap(),
+        "--laps",
+        "sideways",
+    ]);
+    assert_eq!(bad.status.code(), Some(1));
+}
