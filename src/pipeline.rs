@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use crate::{
     config::{self, RawParams, RobotParams},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
-    math::{Pose2, heading_rad, interpolate, wrap_angle_rad},
+    math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{OdometryParams, integrate},
     read::{self, SampleStats, SelectOptions, Selection},
     samples::{PoseSample, Sample},
@@ -247,31 +247,39 @@ impl GroundTruthTrack {
         }
     }
 
-    /// The pose at `time_ns`, interpolated between the samples around it.
-    fn at(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
-        let after = self.samples.partition_point(|s| s.time_ns < time_ns);
-        if let Some(exact) = self.samples.get(after).filter(|s| s.time_ns == time_ns) {
-            return Ok(exact.pose_in_world);
-        }
-        let (Some(before), Some(next)) = (
-            after.checked_sub(1).and_then(|i| self.samples.get(i)),
-            self.samples.get(after),
-        ) else {
-            return Err(format!("no ground truth around {time_ns} ns"));
-        };
-        let gap_ns = next.time_ns - before.time_ns;
+    /// The pose where the robot stood still up to `time_ns` (a lap's start):
+    /// the last sample at or before it. Interpolating towards the next sample
+    /// would mix in motion that began after `time_ns`.
+    fn standing_before(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
+        let after = self.samples.partition_point(|s| s.time_ns <= time_ns);
+        let sample = after
+            .checked_sub(1)
+            .and_then(|i| self.samples.get(i))
+            .ok_or_else(|| "the ground truth starts after it".to_string())?;
+        self.within_gap(sample, time_ns)
+    }
+
+    /// The pose where the robot stood still from `time_ns` on (a lap's end):
+    /// the first sample at or after it.
+    fn standing_after(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
+        let at = self.samples.partition_point(|s| s.time_ns < time_ns);
+        let sample = self
+            .samples
+            .get(at)
+            .ok_or_else(|| "the ground truth ends before it".to_string())?;
+        self.within_gap(sample, time_ns)
+    }
+
+    fn within_gap(&self, sample: &PoseSample, time_ns: i64) -> std::result::Result<Pose2, String> {
+        let gap_ns = (sample.time_ns - time_ns).abs();
         if gap_ns > self.max_gap_ns {
             return Err(format!(
-                "the ground truth has a gap of {:.3} s around {time_ns} ns",
-                gap_ns as f64 * 1e-9
+                "the nearest ground truth is {:.3} s away (limit {:.3} s)",
+                gap_ns as f64 * 1e-9,
+                self.max_gap_ns as f64 * 1e-9
             ));
         }
-        let fraction = (time_ns - before.time_ns) as f64 / gap_ns as f64;
-        Ok(interpolate(
-            &before.pose_in_world,
-            &next.pose_in_world,
-            fraction,
-        ))
+        Ok(sample.pose_in_world)
     }
 }
 
@@ -379,10 +387,10 @@ fn measure_lap(
         reason: format!("{} lap: {reason}", window.direction),
     };
     let start_in_world = truth
-        .at(window.start_time_ns)
+        .standing_before(window.start_time_ns)
         .map_err(|r| skip(format!("at its start, {r}")))?;
     let end_in_world = truth
-        .at(window.end_time_ns)
+        .standing_after(window.end_time_ns)
         .map_err(|r| skip(format!("at its end, {r}")))?;
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
     let (calculated, turn) = integrate(nominal, &window.encoders);
