@@ -19,7 +19,11 @@ fn laps_and_figures_agree_with_the_independent_computation() {
         )
         .unwrap();
         let calibration = common::calibrate(&dir.join(format!("{name}.mcap")));
-        assert!(calibration.skipped.is_empty(), "{name}: {:?}", calibration.skipped);
+        assert!(
+            calibration.skipped.is_empty(),
+            "{name}: {:?}",
+            calibration.skipped
+        );
         let laps = expected["laps"].as_array().unwrap();
         assert_eq!(calibration.laps.len(), laps.len(), "{name}");
         for (lap, want) in calibration.laps.iter().zip(laps) {
@@ -28,21 +32,41 @@ fn laps_and_figures_agree_with_the_independent_computation() {
                 _ => Direction::Ccw,
             };
             assert_eq!(lap.window.direction, direction, "{name}");
-            assert_eq!(lap.window.start_time_ns, want["start_time_ns"].as_i64().unwrap(), "{name}");
-            assert_eq!(lap.window.end_time_ns, want["end_time_ns"].as_i64().unwrap(), "{name}");
+            assert_eq!(
+                lap.window.start_time_ns,
+                want["start_time_ns"].as_i64().unwrap(),
+                "{name}"
+            );
+            assert_eq!(
+                lap.window.end_time_ns,
+                want["end_time_ns"].as_i64().unwrap(),
+                "{name}"
+            );
             let e = &want["error"];
             assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-6);
             assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-6);
-            assert_abs_diff_eq!(lap.error.theta_rad, e["theta_rad"].as_f64().unwrap(), epsilon = 1e-6);
+            assert_abs_diff_eq!(
+                lap.error.theta_rad,
+                e["theta_rad"].as_f64().unwrap(),
+                epsilon = 1e-6
+            );
             checked += 1;
         }
         let u = &expected["umbmark"];
         let f = &calibration.figures;
         assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-7);
         assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-7);
-        assert_abs_diff_eq!(f.alpha_deg, u["alpha_deg"].as_f64().unwrap(), epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            f.alpha_deg,
+            u["alpha_deg"].as_f64().unwrap(),
+            epsilon = 1e-9
+        );
         assert_abs_diff_eq!(f.beta_deg, u["beta_deg"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(f.e_max_syst_m, u["e_max_syst_m"].as_f64().unwrap(), epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            f.e_max_syst_m,
+            u["e_max_syst_m"].as_f64().unwrap(),
+            epsilon = 1e-9
+        );
     }
     assert_eq!(checked, 16);
 }

@@ -1,4 +1,4 @@
-//! Stage `report`: renders a [`Calibration`](crate::pipeline::Calibration)
+//! Stage `report`: renders a [`crate::pipeline::Calibration`]
 //! for people and programs.
 //!
 //! In: a calibration. Out: the JSON report ([`json`]) and a short text
