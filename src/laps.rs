@@ -12,6 +12,11 @@
 //! it forms a lap, and when it cannot become one the oldest movement is
 //! given up as skipped and the rest is tried again. The segmenter keeps only
 //! the samples of the lap it is assembling.
+//!
+//! The encoders cannot tell the rest that ends a lap from a pause at a
+//! corner: a recording that starts in the middle of a lap may pair that
+//! lap's second half with the next lap's first half (it is a square too).
+//! Start recordings at rest before the first lap.
 
 use std::collections::VecDeque;
 
@@ -216,29 +221,38 @@ impl Segmenter {
         moving.add(left_m, right_m, self.params.wheelbase_m);
     }
 
-    /// Ends the stream: a lap under way is judged as it stands.
+    /// Ends the stream. Motion still under way cannot complete a lap: it
+    /// and what it would have continued are skipped.
     pub fn finish(mut self) -> Vec<Found> {
-        if self.moving.is_some() {
-            let end = self
-                .still_since
-                .or(self.last)
-                .map_or(i64::MAX, |s| s.time_ns);
-            self.end_movement(end);
+        let still_moving = self.moving.is_some() && self.still_since.is_none();
+        if let Some(mut movement) = self.moving.take() {
+            if let Some(since) = self.still_since {
+                movement.samples.retain(|s| s.time_ns <= since.time_ns);
+            }
+            movement.primitives = merge_small(
+                &movement.primitives,
+                self.min_leg_m(),
+                self.options.min_primitive_share,
+            );
+            self.candidate.push_back(movement);
+            if !still_moving {
+                self.settle();
+            }
         }
-        while let Some(first) = self.candidate.front() {
+        if let Some(first) = self.candidate.front() {
             let start = first.start_ns();
             let end = self.candidate.back().map_or(start, Movement::end_ns);
-            let reason = match self.judge() {
-                Verdict::Prefix => "the recording ends before the lap is complete".to_string(),
-                Verdict::Not(reason) => reason,
-                Verdict::Lap { .. } => unreachable!("complete laps are taken at each rest"),
+            let reason = match (still_moving, self.judge()) {
+                (false, Verdict::Not(reason)) => reason,
+                (true, _) => "the recording ends while the robot moves, before the lap is complete"
+                    .to_string(),
+                _ => "the recording ends before the lap is complete".to_string(),
             };
             self.found.push(Found::Skipped(Skipped {
                 start_time_ns: start,
                 end_time_ns: end,
                 reason,
             }));
-            self.candidate.clear();
         }
         self.found
     }
@@ -476,4 +490,268 @@ pub fn find_laps(
         segmenter.push(sample);
     }
     segmenter.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RobotParams;
+
+    const SIDE_M: f64 = 2.0;
+    const B_M: f64 = 0.4;
+
+    fn params() -> OdometryParams {
+        OdometryParams::nominal(&RobotParams {
+            wheelbase_m: B_M,
+            wheel_diameter_m: 0.1,
+            ticks_per_rev: 2000.0,
+            square_side_m: Some(SIDE_M),
+            counter_bits: None,
+        })
+    }
+
+    enum Move {
+        Leg(f64),
+        Turn(f64),
+        Rest(f64),
+    }
+    use Move::*;
+
+    /// Encoder samples at 100 Hz for a program of moves at 0.5 m/s wheel speed.
+    fn samples(moves: &[Move]) -> Vec<EncoderSample> {
+        let p = params();
+        let (mut left_m, mut right_m, mut t_ns) = (0.0_f64, 0.0_f64, 0_i64);
+        let mut out = vec![EncoderSample {
+            time_ns: 0,
+            left_ticks: 0,
+            right_ticks: 0,
+        }];
+        let mut emit = |dl: f64, dr: f64, left_m: &mut f64, right_m: &mut f64, t_ns: &mut i64| {
+            *left_m += dl;
+            *right_m += dr;
+            *t_ns += 10_000_000;
+            out.push(EncoderSample {
+                time_ns: *t_ns,
+                left_ticks: (*left_m / p.left_m_per_tick).round() as i64,
+                right_ticks: (*right_m / p.right_m_per_tick).round() as i64,
+            });
+        };
+        for m in moves {
+            let (wheel_l, wheel_r, steps) = match *m {
+                Leg(d) => (d, d, (d.abs() / 0.005).ceil()),
+                Turn(deg) => {
+                    let w = deg.to_radians() * 0.5 * B_M;
+                    (-w, w, (w.abs() / 0.005).ceil())
+                }
+                Rest(s) => (0.0, 0.0, (s / 0.01).round()),
+            };
+            for _ in 0..steps as usize {
+                emit(
+                    wheel_l / steps,
+                    wheel_r / steps,
+                    &mut left_m,
+                    &mut right_m,
+                    &mut t_ns,
+                );
+            }
+        }
+        out
+    }
+
+    fn square(sign: f64, corner_pause_s: f64) -> Vec<Move> {
+        let mut moves = Vec::new();
+        for corner in 0..4 {
+            moves.push(Leg(SIDE_M));
+            moves.push(Rest(corner_pause_s));
+            moves.push(Turn(sign * 90.0));
+            if corner < 3 {
+                moves.push(Rest(corner_pause_s));
+            }
+        }
+        moves.push(Rest(1.0));
+        moves
+    }
+
+    fn run(moves: &[Move]) -> (Vec<LapWindow>, Vec<Skipped>) {
+        let mut laps = Vec::new();
+        let mut skipped = Vec::new();
+        for found in find_laps(
+            params(),
+            Some(SIDE_M),
+            LapOptions::default(),
+            samples(moves),
+        ) {
+            match found {
+                Found::Lap(lap) => laps.push(lap),
+                Found::Skipped(s) => skipped.push(s),
+            }
+        }
+        (laps, skipped)
+    }
+
+    fn program(parts: Vec<Vec<Move>>) -> Vec<Move> {
+        let mut moves = vec![Rest(1.0)];
+        moves.extend(parts.into_iter().flatten());
+        moves
+    }
+
+    #[test]
+    fn finds_laps_with_and_without_corner_pauses() {
+        let (laps, skipped) = run(&program(vec![
+            square(-1.0, 0.0),
+            square(1.0, 0.8),
+            square(-1.0, 0.35),
+        ]));
+        assert!(skipped.is_empty(), "{skipped:?}");
+        let directions: Vec<_> = laps.iter().map(|l| l.direction).collect();
+        assert_eq!(directions, [Direction::Cw, Direction::Ccw, Direction::Cw]);
+        for lap in &laps {
+            for leg in lap.legs_m {
+                assert!((leg - SIDE_M).abs() < 1e-3, "{leg}");
+            }
+            for turn in lap.turns_rad {
+                assert!((turn.abs().to_degrees() - 90.0).abs() < 0.1, "{turn}");
+            }
+            assert_eq!(lap.encoders.first().unwrap().time_ns, lap.start_time_ns);
+            assert_eq!(lap.encoders.last().unwrap().time_ns, lap.end_time_ns);
+        }
+    }
+
+    #[test]
+    fn a_lap_starts_where_motion_starts_and_ends_where_it_stops() {
+        let (laps, _) = run(&program(vec![square(1.0, 0.0)]));
+        let all = samples(&program(vec![square(1.0, 0.0)]));
+        // The program rests 1 s (100 samples) first.
+        assert_eq!(laps[0].start_time_ns, all[100].time_ns);
+        let moving: Vec<_> = all
+            .windows(2)
+            .filter(|w| w[0].left_ticks != w[1].left_ticks)
+            .collect();
+        assert_eq!(laps[0].end_time_ns, moving.last().unwrap()[1].time_ns);
+    }
+
+    #[test]
+    fn motion_that_is_not_a_lap_is_skipped_with_the_reason() {
+        let (laps, skipped) = run(&program(vec![
+            vec![Leg(1.0), Rest(1.0)],
+            square(1.0, 0.0),
+            vec![Turn(180.0), Rest(1.0)],
+        ]));
+        assert_eq!(laps.len(), 1);
+        assert_eq!(skipped.len(), 2, "{skipped:?}");
+        assert!(
+            skipped[0].reason.contains("leg 1 is 1.000 m long"),
+            "{}",
+            skipped[0].reason
+        );
+        assert!(
+            skipped[1].reason.contains("where a leg was expected"),
+            "{}",
+            skipped[1].reason
+        );
+        assert!(skipped[0].end_time_ns < laps[0].start_time_ns);
+    }
+
+    #[test]
+    fn an_unfinished_lap_at_the_end_is_skipped() {
+        let mut moves = program(vec![square(-1.0, 0.5)]);
+        moves.extend([Leg(SIDE_M), Rest(0.5), Turn(-90.0), Rest(0.5), Leg(SIDE_M)]);
+        let (laps, skipped) = run(&moves);
+        assert_eq!(laps.len(), 1);
+        assert_eq!(skipped.len(), 1);
+        assert!(
+            skipped[0].reason.contains("before the lap is complete"),
+            "{skipped:?}"
+        );
+    }
+
+    #[test]
+    fn a_recording_that_starts_mid_lap_finds_the_next_full_lap() {
+        // The last two legs of a cw lap (with corner pauses), then a full ccw
+        // lap. (The tail of a lap in the same direction would, with the next
+        // lap's first half, make a square too: the encoders cannot tell a
+        // lap's end from a corner pause.)
+        let tail = vec![
+            Leg(SIDE_M),
+            Rest(0.5),
+            Turn(-90.0),
+            Rest(0.5),
+            Leg(SIDE_M),
+            Rest(0.5),
+            Turn(-90.0),
+            Rest(1.0),
+        ];
+        let (laps, skipped) = run(&program(vec![tail, square(1.0, 0.5)]));
+        assert_eq!(laps.len(), 1, "{skipped:?}");
+        assert_eq!(laps[0].direction, Direction::Ccw);
+        assert!(!skipped.is_empty());
+        assert!(
+            skipped
+                .iter()
+                .all(|s| s.end_time_ns <= laps[0].start_time_ns),
+            "{skipped:?} {:?}",
+            (laps[0].start_time_ns, laps[0].end_time_ns)
+        );
+    }
+
+    #[test]
+    fn a_square_that_does_not_close_is_not_a_lap() {
+        // Four legs and four left turns of 75 deg: each turn is within the
+        // tolerance, the figure does not close.
+        let mut moves = vec![Rest(1.0)];
+        for _ in 0..4 {
+            moves.extend([Leg(SIDE_M), Turn(75.0)]);
+        }
+        moves.push(Rest(1.0));
+        let (laps, skipped) = run(&moves);
+        assert!(laps.is_empty());
+        assert!(skipped[0].reason.contains("do not close"), "{skipped:?}");
+    }
+
+    #[test]
+    fn turns_far_from_90_degrees_are_not_corners() {
+        let mut moves = vec![Rest(1.0)];
+        for _ in 0..4 {
+            moves.extend([Leg(SIDE_M), Turn(60.0)]);
+        }
+        moves.push(Rest(1.0));
+        let (laps, skipped) = run(&moves);
+        assert!(laps.is_empty());
+        assert!(
+            skipped[0].reason.contains("turn 1 is 60.0 deg"),
+            "{skipped:?}"
+        );
+    }
+
+    #[test]
+    fn without_a_side_length_legs_need_only_agree() {
+        let moves = program(vec![square(1.0, 0.0)]);
+        let found = find_laps(params(), None, LapOptions::default(), samples(&moves));
+        assert!(matches!(found.as_slice(), [Found::Lap(_)]), "{found:?}");
+    }
+
+    #[test]
+    fn holds_only_the_lap_being_assembled() {
+        let mut segmenter = Segmenter::new(params(), Some(SIDE_M), LapOptions::default());
+        let all = samples(&program(vec![
+            square(1.0, 0.0),
+            square(-1.0, 0.0),
+            square(1.0, 0.0),
+        ]));
+        let mut held = 0;
+        for sample in all {
+            segmenter.push(sample);
+            held = held.max(
+                segmenter
+                    .candidate
+                    .iter()
+                    .map(|m| m.samples.len())
+                    .sum::<usize>()
+                    + segmenter.moving.as_ref().map_or(0, |m| m.samples.len()),
+            );
+            segmenter.drain();
+        }
+        let one_lap = samples(&square(1.0, 0.0)).len();
+        assert!(held <= one_lap + 1, "held {held}, a lap has {one_lap}");
+    }
 }

@@ -322,3 +322,114 @@ fn simulate_prints_the_truth_as_json() {
     ]);
     assert_eq!(bad.status.code(), Some(1));
 }
+
+fn write_cut(
+    dir: &Path,
+    name: &str,
+    config: &umbmark::simulate::SimConfig,
+    keep: f64,
+) -> std::path::PathBuf {
+    let mut simulation = umbmark::simulate::simulate(config).unwrap();
+    let (first, last) = (
+        simulation.encoders[0].time_ns,
+        simulation.encoders.last().unwrap().time_ns,
+    );
+    let cut = first + ((last - first) as f64 * keep) as i64;
+    simulation.encoders.retain(|s| s.time_ns <= cut);
+    simulation.ground_truth.retain(|s| s.time_ns <= cut);
+    let path = dir.join(name);
+    umbmark::write::write_simulation(&simulation, &path).unwrap();
+    path
+}
+
+#[test]
+fn a_stretch_that_is_not_a_lap_gives_exit_3_and_is_listed() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = umbmark::simulate::SimConfig {
+        laps: "2cw,2ccw".into(),
+        e_b: 1.01,
+        ..Default::default()
+    };
+    // Stop the recording in the middle of the last lap.
+    let path = write_cut(dir.path(), "cut.mcap", &config, 0.9);
+    let output = umbmark(&[
+        "calibrate",
+        path.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(3), "{}", text(&output.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("cut/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["laps"].as_array().unwrap().len(), 3);
+    let skipped = report["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1);
+    let reason = skipped[0]["reason"].as_str().unwrap();
+    assert!(reason.contains("before the lap is complete"), "{reason}");
+    assert!(skipped[0]["input"].as_str().unwrap().ends_with("cut.mcap"));
+    let warnings = report["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("only 1 ccw laps")),
+        "{warnings:?}"
+    );
+}
+
+#[test]
+fn a_direction_without_laps_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = umbmark::simulate::SimConfig {
+        laps: "2cw".into(),
+        ..Default::default()
+    };
+    let (_, path) = common::simulated(dir.path(), "cw-only.mcap", &config);
+    let output = umbmark(&[
+        "calibrate",
+        path.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("no ccw lap found") && stderr.contains("cw-only.mcap"),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("cw-only").exists());
+}
+
+#[test]
+fn the_report_does_not_depend_on_the_scheduling() {
+    let dir = tempfile::tempdir().unwrap();
+    let inputs = [
+        common::fixture("umbmark-noisy.mcap"),
+        common::fixture("umbmark-clean.mcap"),
+    ];
+    let mut reports = Vec::new();
+    for threads in ["1", "2", "7"] {
+        let out = dir.path().join(threads);
+        let output = Command::new(env!("CARGO_BIN_EXE_umbmark"))
+            .env("RAYON_NUM_THREADS", threads)
+            .args([
+                "calibrate",
+                inputs[0].to_str().unwrap(),
+                inputs[1].to_str().unwrap(),
+            ])
+            .args([
+                "--bumps",
+                common::fixture("umbmark-bumps.mcap").to_str().unwrap(),
+            ])
+            .args(["--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+        reports.push((
+            std::fs::read(out.join("umbmark-noisy/report.json")).unwrap(),
+            std::fs::read(out.join("umbmark-clean/report.json")).unwrap(),
+            text(&output.stdout).replace(out.to_str().unwrap(), "OUT"),
+        ));
+    }
+    assert!(reports.windows(2).all(|w| w[0] == w[1]));
+}
