@@ -5,7 +5,7 @@
 use std::{env, fs, path::PathBuf};
 
 /// Proto files under `schemas/`, each holding one top-level message.
-const PROTOS: &[&str] = &["umbmark/WheelEncoders.proto"];
+const PROTOS: &[&str] = &["umbmark/WheelEncoders.proto", "umbmark/Calibration.proto"];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out_dir = PathBuf::from(env::var("OUT_DIR")?);

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use umbmark::{pipeline::CalibrateOptions, read::SelectOptions, simulate::SimConfig};
+use umbmark::{
+    export::ExportOptions, pipeline::CalibrateOptions, read::SelectOptions, simulate::SimConfig,
+};
 
 /// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
 #[derive(Debug, Parser)]
@@ -28,6 +30,8 @@ pub struct Cli {
 pub enum Command {
     /// Find the cw/ccw laps, compute the UMBmark figures and the corrections.
     Calibrate(CalibrateArgs),
+    /// Apply the calibration of an earlier report to other recordings.
+    Correct(CorrectArgs),
     /// Show what an MCAP file holds and which channels umbmark would use.
     Info(InfoArgs),
     /// Simulate a robot driving the UMBmark square; write an MCAP recording.
@@ -61,11 +65,70 @@ pub struct CalibrateArgs {
     /// Output folder; each run writes `<out>/<input stem>/report.json`.
     #[arg(long, value_name = "DIR", default_value = "umbmark-out")]
     pub out: PathBuf,
-    /// Longest gap in the ground truth to interpolate across, s.
+    /// Longest distance in time from a lap's start or end to the ground-truth sample used, s.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
     pub max_ground_truth_gap_s: f64,
+    /// Write the reports only, no calibrated MCAP copies.
+    #[arg(long)]
+    pub report_only: bool,
+    #[command(flatten)]
+    pub export: ExportArgs,
     #[command(flatten)]
     pub input: InputArgs,
+}
+
+/// Options of the written MCAP copies.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Highest rate of the odometry channels written, Hz (integration uses every sample).
+    #[arg(long, value_name = "HZ", default_value_t = 100.0, value_parser = positive_f64)]
+    pub odometry_hz: f64,
+}
+
+fn positive_f64(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(value) if value.is_finite() && value > 0.0 => Ok(value),
+        _ => Err(format!("expected a positive number, got {text:?}")),
+    }
+}
+
+impl From<&ExportArgs> for ExportOptions {
+    fn from(args: &ExportArgs) -> Self {
+        Self {
+            odometry_hz: args.odometry_hz,
+        }
+    }
+}
+
+/// `umbmark correct`.
+#[derive(Debug, Args)]
+pub struct CorrectArgs {
+    /// The `report.json` of an earlier `umbmark calibrate`.
+    #[arg(long, value_name = "REPORT.json")]
+    pub calibration: PathBuf,
+    /// Recordings to correct; each gets `<out>/<stem>/<stem>.umbmark.mcap`.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "umbmark-out")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub export: ExportArgs,
+    /// Topic of the wheel-encoder channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub encoders: Option<String>,
+    /// Topic of the ground-truth channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub ground_truth: Option<String>,
+}
+
+impl From<&CorrectArgs> for SelectOptions {
+    fn from(args: &CorrectArgs) -> Self {
+        Self {
+            encoders_topic: args.encoders.clone(),
+            ground_truth_topic: args.ground_truth.clone(),
+        }
+    }
 }
 
 impl From<&CalibrateArgs> for CalibrateOptions {
@@ -271,6 +334,38 @@ mod tests {
         assert_eq!(options.select.encoders_topic.as_deref(), Some("/enc"));
         assert_eq!(options.robot_file, Some(PathBuf::from("r.toml")));
         assert!(Cli::try_parse_from(["umbmark", "calibrate"]).is_err());
+    }
+
+    #[test]
+    fn parses_correct() {
+        let cli = Cli::try_parse_from([
+            "umbmark",
+            "correct",
+            "--calibration",
+            "r.json",
+            "a.mcap",
+            "--odometry-hz",
+            "20",
+        ])
+        .unwrap();
+        let Command::Correct(args) = cli.command else {
+            panic!("not correct")
+        };
+        assert_eq!(args.calibration, PathBuf::from("r.json"));
+        assert_eq!(ExportOptions::from(&args.export).odometry_hz, 20.0);
+        assert!(Cli::try_parse_from(["umbmark", "correct", "a.mcap"]).is_err());
+        assert!(
+            Cli::try_parse_from([
+                "umbmark",
+                "correct",
+                "--calibration",
+                "r",
+                "a",
+                "--odometry-hz",
+                "0"
+            ])
+            .is_err()
+        );
     }
 
     #[test]

@@ -24,6 +24,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod export;
 pub mod laps;
 pub mod math;
 pub mod odometry;

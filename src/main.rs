@@ -15,8 +15,9 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use rayon::prelude::*;
 
-use cli::{CalibrateArgs, Cli, Command, InfoArgs, SimulateArgs};
+use cli::{CalibrateArgs, Cli, Command, CorrectArgs, InfoArgs, SimulateArgs};
 use umbmark::{
+    export::{self, ExportOptions},
     pipeline::{self, CalibrateOptions, Input},
     read::{self, Role, SelectOptions},
     report::{self, json::Report},
@@ -65,6 +66,7 @@ fn main() -> ExitCode {
         .init();
     let result = match &cli.command {
         Command::Calibrate(args) => calibrate(args),
+        Command::Correct(args) => correct(args),
         Command::Info(args) => info(args),
         Command::Simulate(args) => simulate(args),
     };
@@ -171,9 +173,27 @@ fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
             let folder = args.out.join(stem);
             let report_path = folder.join("report.json");
             write::refuse_input(&report_path, &all_inputs)?;
-            write::write_file(&report_path, Report::new(&calibration).to_json().as_bytes())?;
+            let json = Report::new(&calibration).to_json();
+            let mut written = Vec::new();
+            if !args.report_only {
+                for input in &calibration.inputs {
+                    let destination = export::output_path(&folder, &input.input.path);
+                    written.push(export::write_calibrated(
+                        &calibration,
+                        input,
+                        &destination,
+                        &json,
+                        &all_inputs,
+                        ExportOptions::from(&args.export),
+                    )?);
+                }
+            }
+            write::write_file(&report_path, json.as_bytes())?;
             report::summary(&calibration, &mut stdout)?;
             writeln!(stdout, "  report: {}", report_path.display())?;
+            for path in written {
+                writeln!(stdout, "  recording: {}", path.display())?;
+            }
             Ok(if calibration.lost_something() {
                 Outcome::Partial
             } else {
@@ -185,6 +205,56 @@ fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
             Outcome::Failure
         });
         outcomes.push(outcome);
+    }
+    Ok(batch_outcome(&outcomes))
+}
+
+fn correct(args: &CorrectArgs) -> Result<Outcome> {
+    let text = std::fs::read_to_string(&args.calibration)
+        .with_context(|| format!("cannot read {}", args.calibration.display()))?;
+    let report: Report = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not an umbmark report", args.calibration.display()))?;
+    let robot = umbmark::config::RobotParams {
+        wheelbase_m: report.robot.wheelbase_m,
+        wheel_diameter_m: report.robot.wheel_diameter_m,
+        ticks_per_rev: report.robot.ticks_per_rev,
+        square_side_m: Some(report.robot.square_side_m),
+        counter_bits: report.robot.counter_bits,
+    };
+    let select = SelectOptions::from(args);
+    let mut all_inputs = args.inputs.clone();
+    all_inputs.push(args.calibration.clone());
+    let stems = output_names(&args.inputs);
+    let results: Vec<Result<PathBuf>> = args
+        .inputs
+        .par_iter()
+        .zip(&stems)
+        .map(|(input, stem)| {
+            let destination = export::output_path(&args.out.join(stem), input);
+            export::write_corrected(
+                input,
+                &robot,
+                &report.correction,
+                &select,
+                &destination,
+                &all_inputs,
+                ExportOptions::from(&args.export),
+            )
+            .map_err(anyhow::Error::from)
+        })
+        .collect();
+    let mut outcomes = Vec::new();
+    for result in results {
+        outcomes.push(match result {
+            Ok(path) => {
+                println!("{}", path.display());
+                Outcome::Success
+            }
+            Err(error) => {
+                eprintln!("error: {error:#}");
+                Outcome::Failure
+            }
+        });
     }
     Ok(batch_outcome(&outcomes))
 }

@@ -50,6 +50,19 @@ pub enum PipelineError {
         /// How many stretches were skipped.
         skipped: usize,
     },
+    /// An output could not be written.
+    #[error(transparent)]
+    Write(#[from] crate::write::WriteError),
+    /// A recording is damaged where a complete copy is needed.
+    #[error("{path}: cannot copy past byte {offset}: {reason}")]
+    Damaged {
+        /// The recording.
+        path: PathBuf,
+        /// Bytes read before the problem.
+        offset: u64,
+        /// What was wrong.
+        reason: String,
+    },
     /// The recordings of one run describe different robots.
     #[error("{path} has other robot parameters than {first}: one run must be one robot")]
     MixedRobots {
@@ -122,6 +135,8 @@ pub struct MeasuredLap {
     pub error: ReturnError,
     /// Return error with the corrected parameters.
     pub error_after: Option<ReturnError>,
+    /// The ground-truth samples from the lap's start to its end.
+    pub truth_path: Vec<PoseSample>,
 }
 
 /// A skipped stretch and the recording it is in.
@@ -141,6 +156,8 @@ pub struct InputResult {
     pub input: Input,
     /// Its parameters.
     pub robot: RobotParams,
+    /// What the recording holds.
+    pub summary: read::RecordingSummary,
     /// The channels used.
     pub selection: Selection,
     /// Counts from reading.
@@ -367,6 +384,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     Ok(InputResult {
         input: input.clone(),
         robot,
+        summary,
         selection,
         stats,
         laps,
@@ -395,6 +413,12 @@ fn measure_lap(
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
+    let truth_path = truth
+        .samples
+        .iter()
+        .filter(|s| (window.start_time_ns..=window.end_time_ns).contains(&s.time_ns))
+        .copied()
+        .collect();
     Ok(MeasuredLap {
         source: source.to_path_buf(),
         bumps,
@@ -404,6 +428,7 @@ fn measure_lap(
         absolute_in_lap,
         error,
         error_after: None,
+        truth_path,
     })
 }
 

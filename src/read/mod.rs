@@ -27,6 +27,10 @@ pub const WHEEL_ENCODERS_SCHEMA: &str = "umbmark.WheelEncoders";
 /// Schema name of the ground-truth messages of umbmark's input contract.
 pub const POSE_IN_FRAME_SCHEMA: &str = "foxglove.PoseInFrame";
 
+/// Topics umbmark writes start with this; they are never chosen as inputs
+/// unless asked for by name.
+pub const OWN_TOPIC_PREFIX: &str = "/umbmark/";
+
 /// What can go wrong while reading a recording.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
@@ -217,6 +221,8 @@ pub struct RecordingSummary {
     pub library: String,
     /// Channels, by id.
     pub channels: Vec<ChannelSummary>,
+    /// Ids of the schemas, ascending.
+    pub schema_ids: Vec<u16>,
     /// Metadata records in file order: name and key/value pairs.
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     /// Attachments in file order.
@@ -251,6 +257,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         profile: String::new(),
         library: String::new(),
         channels: Vec::new(),
+        schema_ids: Vec::new(),
         metadata: Vec::new(),
         attachments: Vec::new(),
         message_count: 0,
@@ -311,9 +318,30 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         Ok(Flow::Continue)
     })?;
     summary.channels = channels.into_values().collect();
+    summary.schema_ids = schemas.keys().copied().collect();
+    summary.schema_ids.sort_unstable();
     summary.bytes_read = end.bytes_read;
     summary.cut = end.cut;
     Ok(summary)
+}
+
+/// Streams every record of the file, chunks opened, to `visit`: for
+/// copying a recording. Returns where a damaged file stopped being readable.
+pub fn for_each_record<E: From<ReadError>>(
+    path: &Path,
+    mut visit: impl FnMut(Record<'_>) -> std::result::Result<(), E>,
+) -> std::result::Result<Option<Cut>, E> {
+    let end = scan_records(path, |record| visit(record).map(|()| Flow::Continue))?;
+    Ok(end.cut)
+}
+
+/// Decodes one message of a selected channel into a sample.
+pub fn decode_sample(
+    kind: ChannelKind,
+    data: &[u8],
+    log_time_ns: i64,
+) -> std::result::Result<Sample, String> {
+    protobuf::decode(kind, data, log_time_ns)
 }
 
 /// How a selected channel's messages are decoded.
@@ -420,7 +448,9 @@ pub fn select_role(
             by_topic.insert(topic, on_topic.into_iter().filter(|c| fits(c)).collect());
         }
         None => {
-            for channel in summary.channels.iter().filter(fits) {
+            // umbmark's own channels (in files it wrote) are never inputs.
+            let ours = |c: &&ChannelSummary| c.topic.starts_with(OWN_TOPIC_PREFIX);
+            for channel in summary.channels.iter().filter(fits).filter(|c| !ours(c)) {
                 by_topic.entry(&channel.topic).or_default().push(channel);
             }
         }
@@ -465,6 +495,8 @@ pub struct SampleStats {
     pub bytes_read: u64,
     /// Set when the file is damaged or unfinished: where reading stopped.
     pub cut: Option<Cut>,
+    /// The world frame the ground truth is given in (of its first message).
+    pub ground_truth_frame: Option<String>,
 }
 
 /// Streams the samples of the selected channels, in file order, to `on_sample`.
@@ -495,7 +527,12 @@ pub fn read_samples(
             Ok(sample) => {
                 match sample {
                     Sample::Encoder(_) => stats.encoder_messages += 1,
-                    Sample::Pose(_) => stats.pose_messages += 1,
+                    Sample::Pose(_) => {
+                        stats.pose_messages += 1;
+                        if stats.ground_truth_frame.is_none() {
+                            stats.ground_truth_frame = protobuf::frame_id(kind, &data);
+                        }
+                    }
                 }
                 on_sample(sample);
             }

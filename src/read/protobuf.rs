@@ -67,3 +67,13 @@ fn timestamp_ns(seconds: i64, nanos: i64) -> Result<i64, String> {
         .and_then(|ns| ns.checked_add(nanos))
         .ok_or_else(|| format!("timestamp {seconds} s {nanos} ns is out of range"))
 }
+
+/// The frame of a ground-truth message.
+pub(super) fn frame_id(kind: ChannelKind, data: &[u8]) -> Option<String> {
+    match kind {
+        ChannelKind::PoseInFrame => foxglove::messages::PoseInFrame::decode(data)
+            .ok()
+            .map(|m| m.frame_id),
+        ChannelKind::WheelEncoders => None,
+    }
+}

@@ -47,10 +47,10 @@ pub(crate) struct ScanEnd {
 /// A file that does not start with the MCAP magic is an error. A problem later
 /// in the file (truncation, a corrupt record) ends the scan and is returned in
 /// [`ScanEnd::cut`]: every record before it has been visited.
-pub(crate) fn scan_records(
+pub(crate) fn scan_records<E: From<ReadError>>(
     path: &Path,
-    mut visit: impl FnMut(Record<'_>) -> Result<Flow, ReadError>,
-) -> Result<ScanEnd, ReadError> {
+    mut visit: impl FnMut(Record<'_>) -> Result<Flow, E>,
+) -> Result<ScanEnd, E> {
     let io_error = |source| ReadError::Io {
         path: path.to_path_buf(),
         source,
@@ -67,7 +67,7 @@ pub(crate) fn scan_records(
             Ok(event) => event,
             Err(error) => {
                 if records_seen == 0 {
-                    return Err(first_record_error(path, end.bytes_read, error));
+                    return Err(first_record_error(path, end.bytes_read, error).into());
                 }
                 end.cut = Some(Cut {
                     offset: end.bytes_read,
@@ -82,7 +82,7 @@ pub(crate) fn scan_records(
                     match file.read(reader.insert(need)) {
                         Ok(n) => break n,
                         Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                        Err(e) => return Err(io_error(e)),
+                        Err(e) => return Err(io_error(e).into()),
                     }
                 };
                 end.bytes_read += read as u64;

@@ -1,0 +1,437 @@
+//! Writes calibrated copies of recordings: every input record unchanged,
+//! plus the odometry with nominal and corrected parameters, the laps scene,
+//! the calibration message, metadata record and report attachment, all
+//! interleaved in log-time order.
+//!
+//! In: a [`Calibration`] (or a correction from an earlier report) and the
+//! input recordings. Out: `<name>.umbmark.mcap` files. Sits beside
+//! `pipeline`: it drives `read` (records in), `odometry` (dead reckoning as
+//! the encoder messages stream past), `report` (renderings) and `write`
+//! (records out).
+
+use std::{
+    collections::VecDeque,
+    path::{Path, PathBuf},
+};
+
+use foxglove::messages::{PoseInFrame, SceneUpdate};
+use mcap::records::Record;
+use prost::Message;
+
+use crate::{
+    config::RobotParams,
+    math::Pose2,
+    odometry::{DeadReckoner, OdometryParams},
+    pipeline::{Calibration, InputResult, PipelineError, Result},
+    read::{self, ChannelKind, SelectedChannel},
+    report::foxglove as render,
+    samples::{PoseSample, Sample},
+    umbmark::Correction,
+    write::{self, McapCopy, NewSchema},
+};
+
+/// Topic of the odometry with the nominal parameters.
+pub const RAW_ODOMETRY_TOPIC: &str = "/umbmark/odometry/raw";
+/// Topic of the odometry with the corrected parameters.
+pub const CORRECTED_ODOMETRY_TOPIC: &str = "/umbmark/odometry/corrected";
+/// Topic of the laps scene.
+pub const LAPS_TOPIC: &str = "/umbmark/laps";
+/// Topic of the calibration message.
+pub const CALIBRATION_TOPIC: &str = "/umbmark/calibration";
+/// Name of the calibration metadata record.
+pub const CALIBRATION_RECORD: &str = "umbmark.calibration";
+/// Name of the report attachment.
+pub const REPORT_ATTACHMENT: &str = "umbmark-report.json";
+
+/// Options of the written copies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExportOptions {
+    /// Highest rate of the odometry channels, Hz (integration uses every sample).
+    pub odometry_hz: f64,
+}
+
+impl Default for ExportOptions {
+    fn default() -> Self {
+        Self { odometry_hz: 100.0 }
+    }
+}
+
+/// The output file of a recording: `<dir>/<input stem>.umbmark.mcap`.
+pub fn output_path(dir: &Path, input: &Path) -> PathBuf {
+    let stem = input
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording".to_string());
+    dir.join(format!("{stem}.umbmark.mcap"))
+}
+
+/// A message of a new channel waiting for its place in log-time order.
+struct Pending {
+    log_time_ns: u64,
+    channel: usize,
+    data: Vec<u8>,
+}
+
+/// The two dead reckonings written while the encoder messages stream past.
+struct OdometryStreams {
+    raw: DeadReckoner,
+    corrected: DeadReckoner,
+    params: [OdometryParams; 2],
+    /// Lap starts still ahead: where both are re-anchored to the ground truth.
+    anchors: VecDeque<(i64, Pose2)>,
+    /// Lap ends still ahead: always written, whatever the rate.
+    keep: VecDeque<i64>,
+    min_period_ns: i64,
+    last_written_ns: Option<i64>,
+    last_time_ns: i64,
+    frame_id: String,
+}
+
+impl OdometryStreams {
+    fn new(
+        params: [OdometryParams; 2],
+        start: Pose2,
+        anchors: Vec<(i64, Pose2)>,
+        keep: Vec<i64>,
+        frame_id: String,
+        options: ExportOptions,
+    ) -> Self {
+        Self {
+            raw: DeadReckoner::new(params[0], start),
+            corrected: DeadReckoner::new(params[1], start),
+            params,
+            anchors: anchors.into(),
+            keep: keep.into(),
+            min_period_ns: (1e9 / options.odometry_hz).round() as i64,
+            last_written_ns: None,
+            last_time_ns: i64::MIN,
+            frame_id,
+        }
+    }
+
+    /// Integrates one encoder sample; returns the poses to write, if any.
+    fn push(&mut self, sample: &crate::samples::EncoderSample) -> Option<[PoseInFrame; 2]> {
+        if sample.time_ns <= self.last_time_ns {
+            return None; // out of order or repeated: not integrated (as in calibrate)
+        }
+        self.last_time_ns = sample.time_ns;
+        let mut anchored = false;
+        while let Some(&(time_ns, pose)) = self.anchors.front() {
+            if time_ns > sample.time_ns {
+                break;
+            }
+            self.anchors.pop_front();
+            if time_ns == sample.time_ns {
+                self.raw = DeadReckoner::new(self.params[0], pose);
+                self.corrected = DeadReckoner::new(self.params[1], pose);
+                anchored = true;
+            }
+        }
+        self.raw.update(sample);
+        self.corrected.update(sample);
+        let mut must = anchored;
+        while let Some(&time_ns) = self.keep.front() {
+            if time_ns > sample.time_ns {
+                break;
+            }
+            self.keep.pop_front();
+            must |= time_ns == sample.time_ns;
+        }
+        let due = self
+            .last_written_ns
+            .is_none_or(|last| sample.time_ns - last >= self.min_period_ns);
+        if !(must || due) {
+            return None;
+        }
+        self.last_written_ns = Some(sample.time_ns);
+        let pose = |reckoner: &DeadReckoner| {
+            write::pose_in_frame(
+                &PoseSample {
+                    time_ns: sample.time_ns,
+                    pose_in_world: reckoner.pose(),
+                },
+                &self.frame_id,
+            )
+        };
+        Some([pose(&self.raw), pose(&self.corrected)])
+    }
+}
+
+/// What a copy adds besides the odometry.
+struct Additions {
+    /// Extra channels: topic and schema.
+    channels: Vec<(&'static str, NewSchema)>,
+    /// Their messages, by log time.
+    messages: Vec<Pending>,
+    metadata: Option<(String, std::collections::BTreeMap<String, String>)>,
+    attachment: Option<(String, Vec<u8>)>,
+}
+
+/// Copies `input` to `destination` with the odometry channels and `additions`.
+fn copy_with_odometry(
+    input: &Path,
+    summary: &read::RecordingSummary,
+    encoders: &SelectedChannel,
+    inputs: &[PathBuf],
+    destination: &Path,
+    mut odometry: OdometryStreams,
+    additions: Additions,
+) -> Result<PathBuf> {
+    let max_schema = summary.schema_ids.last().copied().unwrap_or(0);
+    let max_channel = summary.channels.iter().map(|c| c.id).max().unwrap_or(0);
+    let mut out = McapCopy::create(destination, inputs, max_schema, max_channel)?;
+    let pose_schema = NewSchema::foxglove::<PoseInFrame>();
+    let raw_channel = out.add_channel(RAW_ODOMETRY_TOPIC, &pose_schema, "protobuf")?;
+    let corrected_channel = out.add_channel(CORRECTED_ODOMETRY_TOPIC, &pose_schema, "protobuf")?;
+    let mut extra_channels = Vec::new();
+    for (topic, schema) in &additions.channels {
+        extra_channels.push(out.add_channel(topic, schema, "protobuf")?);
+    }
+    let mut pending: VecDeque<Pending> = {
+        let mut messages = additions.messages;
+        messages.sort_by_key(|m| m.log_time_ns);
+        messages.into()
+    };
+    let mut last_log_time = 0;
+    let encoder_ids = &encoders.ids;
+    let mut buffer = Vec::new();
+    let cut = read::for_each_record(input, |record| -> Result<()> {
+        if let Record::Message { header, data } = &record {
+            while pending
+                .front()
+                .is_some_and(|m| m.log_time_ns <= header.log_time)
+            {
+                let m = pending.pop_front().expect("checked");
+                out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
+            }
+            last_log_time = last_log_time.max(header.log_time);
+            out.copy(&record)?;
+            if encoder_ids.contains(&header.channel_id) {
+                let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
+                if let Ok(Sample::Encoder(sample)) =
+                    read::decode_sample(ChannelKind::WheelEncoders, data, log_time_ns)
+                    && let Some([raw, corrected]) = odometry.push(&sample)
+                {
+                    for (channel, pose) in [(raw_channel, raw), (corrected_channel, corrected)] {
+                        buffer.clear();
+                        pose.encode(&mut buffer).expect("a Vec grows as needed");
+                        out.write(channel, header.log_time, &buffer)?;
+                    }
+                }
+            }
+            return Ok(());
+        }
+        out.copy(&record)?;
+        Ok(())
+    })?;
+    if let Some(cut) = cut {
+        return Err(PipelineError::Damaged {
+            path: input.to_path_buf(),
+            offset: cut.offset,
+            reason: cut.reason,
+        });
+    }
+    for m in pending {
+        out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
+    }
+    if let Some((name, values)) = additions.metadata {
+        out.metadata(&name, values)?;
+    }
+    if let Some((name, data)) = additions.attachment {
+        out.attach(&name, "application/json", last_log_time, &data)?;
+    }
+    Ok(out.finish()?)
+}
+
+fn encode(message: &impl Message) -> Vec<u8> {
+    message.encode_to_vec()
+}
+
+fn log_time(time_ns: i64) -> u64 {
+    u64::try_from(time_ns).unwrap_or(0)
+}
+
+/// Writes the calibrated copy of one recording of a calibration run.
+pub fn write_calibrated(
+    calibration: &Calibration,
+    input: &InputResult,
+    destination: &Path,
+    report_json: &str,
+    all_inputs: &[PathBuf],
+    options: ExportOptions,
+) -> Result<PathBuf> {
+    let laps: Vec<_> = calibration
+        .laps
+        .iter()
+        .enumerate()
+        .filter(|(_, lap)| lap.source == input.input.path)
+        .collect();
+    let frame_id = input
+        .stats
+        .ground_truth_frame
+        .clone()
+        .unwrap_or_else(|| "world".to_string());
+    let nominal = OdometryParams::nominal(&calibration.robot);
+    let c = &calibration.correction;
+    let corrected = OdometryParams::corrected(&calibration.robot, c.c_l, c.c_r, c.wheelbase_m);
+    let start = laps
+        .first()
+        .map_or(Pose2::identity(), |(_, l)| l.start_in_world);
+    let odometry = OdometryStreams::new(
+        [nominal, corrected],
+        start,
+        laps.iter()
+            .map(|(_, l)| (l.window.start_time_ns, l.start_in_world))
+            .collect(),
+        laps.iter().map(|(_, l)| l.window.end_time_ns).collect(),
+        frame_id.clone(),
+        options,
+    );
+
+    let mut messages = Vec::new();
+    for (index, lap) in &laps {
+        let path = |params| {
+            let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
+            lap.window
+                .encoders
+                .iter()
+                .map(|s| {
+                    reckoner.update(s);
+                    reckoner.pose()
+                })
+                .collect::<Vec<_>>()
+        };
+        let scene = render::lap_entity(index + 1, lap, &path(nominal), &path(corrected), &frame_id);
+        messages.push(Pending {
+            log_time_ns: log_time(lap.window.end_time_ns),
+            channel: 0,
+            data: encode(&scene),
+        });
+    }
+    let lap_refs: Vec<_> = laps.iter().map(|(_, l)| *l).collect();
+    let last_end = lap_refs.last().map_or(0, |l| l.window.end_time_ns);
+    messages.push(Pending {
+        log_time_ns: log_time(last_end),
+        channel: 0,
+        data: encode(&render::centres_entity(
+            calibration,
+            &lap_refs,
+            &frame_id,
+            last_end,
+        )),
+    });
+    let first_time = input.summary.start_time_ns.unwrap_or(0);
+    messages.push(Pending {
+        log_time_ns: first_time,
+        channel: 1,
+        data: encode(&render::calibration_message(
+            calibration,
+            i64::try_from(first_time).unwrap_or(0),
+        )),
+    });
+    copy_with_odometry(
+        &input.input.path,
+        &input.summary,
+        &input.selection.encoders,
+        all_inputs,
+        destination,
+        odometry,
+        Additions {
+            channels: vec![
+                (LAPS_TOPIC, NewSchema::foxglove::<SceneUpdate>()),
+                (CALIBRATION_TOPIC, NewSchema::calibration()),
+            ],
+            messages,
+            metadata: Some((
+                CALIBRATION_RECORD.to_string(),
+                render::calibration_metadata(calibration),
+            )),
+            attachment: Some((
+                REPORT_ATTACHMENT.to_string(),
+                report_json.as_bytes().to_vec(),
+            )),
+        },
+    )
+}
+
+/// Writes a copy of `input` with the odometry of `robot` before and after
+/// `correction` (`umbmark correct`). The odometry starts at the first
+/// ground-truth pose when the recording has one, else at the origin of
+/// frame `odom`.
+pub fn write_corrected(
+    input: &Path,
+    robot: &RobotParams,
+    correction: &Correction,
+    select: &read::SelectOptions,
+    destination: &Path,
+    all_inputs: &[PathBuf],
+    options: ExportOptions,
+) -> Result<PathBuf> {
+    let summary = read::summarize(input)?;
+    let encoders = read::select_role(
+        &summary,
+        read::Role::WheelEncoder,
+        select.encoders_topic.as_deref(),
+    )?;
+    let (start, frame_id) = match read::select_role(
+        &summary,
+        read::Role::GroundTruth,
+        select.ground_truth_topic.as_deref(),
+    ) {
+        Ok(truth) => first_pose(input, &encoders, truth)?,
+        Err(_) => (Pose2::identity(), "odom".to_string()),
+    };
+    let nominal = OdometryParams::nominal(robot);
+    let corrected = OdometryParams::corrected(
+        robot,
+        correction.c_l,
+        correction.c_r,
+        correction.wheelbase_m,
+    );
+    let odometry = OdometryStreams::new(
+        [nominal, corrected],
+        start,
+        Vec::new(),
+        Vec::new(),
+        frame_id,
+        options,
+    );
+    copy_with_odometry(
+        input,
+        &summary,
+        &encoders,
+        all_inputs,
+        destination,
+        odometry,
+        Additions {
+            channels: Vec::new(),
+            messages: Vec::new(),
+            metadata: None,
+            attachment: None,
+        },
+    )
+}
+
+/// The first ground-truth pose of a recording and its frame.
+fn first_pose(
+    input: &Path,
+    encoders: &SelectedChannel,
+    truth: SelectedChannel,
+) -> Result<(Pose2, String)> {
+    let selection = read::Selection {
+        encoders: encoders.clone(),
+        ground_truth: truth,
+    };
+    let mut first = None;
+    let stats = read::read_samples(input, &selection, |sample| {
+        if let (None, Sample::Pose(pose)) = (&first, sample) {
+            first = Some(pose.pose_in_world);
+        }
+    })?;
+    Ok((
+        first.unwrap_or_else(Pose2::identity),
+        stats
+            .ground_truth_frame
+            .unwrap_or_else(|| "world".to_string()),
+    ))
+}

@@ -1,0 +1,281 @@
+//! Foxglove renderings of a calibration: the `/umbmark/laps` scene (paths,
+//! start and end points, centres of gravity with labels), the
+//! `/umbmark/calibration` message and the `umbmark.calibration` metadata.
+//!
+//! In: a [`Calibration`] and the paths the pipeline dead-reckoned. Out:
+//! Foxglove and umbmark protobuf messages, ready to encode.
+
+use std::collections::BTreeMap;
+
+use foxglove::messages::{
+    Color, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
+    TextPrimitive, Vector3,
+};
+use nalgebra::Point2;
+
+use crate::{
+    math::Pose2,
+    pipeline::{Calibration, MeasuredLap},
+    proto,
+    report::json::error_kind_label,
+    umbmark::Direction,
+    write::{foxglove_timestamp, timestamp},
+};
+
+/// Colour of the ground-truth path.
+pub const TRUTH_COLOR: [f64; 4] = [0.25, 0.85, 0.35, 1.0];
+/// Colour of the nominal (raw) odometry.
+pub const RAW_COLOR: [f64; 4] = [0.95, 0.3, 0.25, 1.0];
+/// Colour of the corrected odometry.
+pub const CORRECTED_COLOR: [f64; 4] = [0.3, 0.6, 1.0, 1.0];
+
+/// Most points drawn per path.
+const MAX_POINTS: usize = 2000;
+
+fn color([r, g, b, a]: [f64; 4]) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+fn point(p: Point2<f64>) -> Point3 {
+    Point3 {
+        x: p.x,
+        y: p.y,
+        z: 0.0,
+    }
+}
+
+fn at(p: Point2<f64>) -> Option<Pose> {
+    Some(Pose {
+        position: Some(Vector3 {
+            x: p.x,
+            y: p.y,
+            z: 0.0,
+        }),
+        orientation: Some(Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }),
+    })
+}
+
+fn line(poses: &[Pose2], rgba: [f64; 4]) -> LinePrimitive {
+    let step = poses.len().div_ceil(MAX_POINTS).max(1);
+    let mut points: Vec<Point3> = poses
+        .iter()
+        .step_by(step)
+        .map(|p| point(p.translation.vector.into()))
+        .collect();
+    if let Some(last) = poses.last()
+        && !(poses.len() - 1).is_multiple_of(step)
+    {
+        points.push(point(last.translation.vector.into()));
+    }
+    LinePrimitive {
+        r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+        pose: at(Point2::origin()),
+        thickness: 0.015,
+        scale_invariant: false,
+        points,
+        color: color(rgba),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }
+}
+
+fn sphere(p: Point2<f64>, size_m: f64, rgba: [f64; 4]) -> SpherePrimitive {
+    SpherePrimitive {
+        pose: at(p),
+        size: Some(Vector3 {
+            x: size_m,
+            y: size_m,
+            z: size_m,
+        }),
+        color: color(rgba),
+    }
+}
+
+fn text(p: Point2<f64>, text: String, rgba: [f64; 4]) -> TextPrimitive {
+    TextPrimitive {
+        pose: at(p),
+        billboard: true,
+        font_size: 14.0,
+        scale_invariant: true,
+        color: color(rgba),
+        text,
+    }
+}
+
+fn end(path: &[Pose2]) -> Point2<f64> {
+    path.last()
+        .map_or(Point2::origin(), |p| p.translation.vector.into())
+}
+
+/// The scene entity of one lap: its true, raw and corrected paths, its start
+/// and the three end points.
+pub fn lap_entity(
+    index: usize,
+    lap: &MeasuredLap,
+    raw_path: &[Pose2],
+    corrected_path: &[Pose2],
+    frame_id: &str,
+) -> SceneUpdate {
+    let truth: Vec<Pose2> = lap.truth_path.iter().map(|s| s.pose_in_world).collect();
+    let start: Point2<f64> = lap.start_in_world.translation.vector.into();
+    let error_mm = lap.error.x_m.hypot(lap.error.y_m) * 1e3;
+    let after_mm = lap
+        .error_after
+        .map_or(f64::NAN, |e| e.x_m.hypot(e.y_m) * 1e3);
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(foxglove_timestamp(lap.window.end_time_ns)),
+            frame_id: frame_id.to_string(),
+            id: format!("lap-{index}"),
+            lifetime: None,
+            frame_locked: false,
+            metadata: Vec::new(),
+            lines: vec![
+                line(&truth, TRUTH_COLOR),
+                line(raw_path, RAW_COLOR),
+                line(corrected_path, CORRECTED_COLOR),
+            ],
+            spheres: vec![
+                sphere(start, 0.06, [1.0, 0.85, 0.2, 1.0]),
+                sphere(
+                    lap.end_in_world.translation.vector.into(),
+                    0.05,
+                    TRUTH_COLOR,
+                ),
+                sphere(end(raw_path), 0.05, RAW_COLOR),
+                sphere(end(corrected_path), 0.05, CORRECTED_COLOR),
+            ],
+            texts: vec![text(
+                end(raw_path),
+                format!(
+                    "lap {index} {}: {error_mm:.1} mm -> {after_mm:.1} mm",
+                    lap.window.direction
+                ),
+                RAW_COLOR,
+            )],
+            ..Default::default()
+        }],
+    }
+}
+
+/// The scene entity of the centres of gravity: each direction's centre of
+/// gravity of the return positions, drawn from that direction's first lap
+/// start, labelled with the figures.
+pub fn centres_entity(
+    calibration: &Calibration,
+    laps: &[&MeasuredLap],
+    frame_id: &str,
+    time_ns: i64,
+) -> SceneUpdate {
+    let f = &calibration.figures;
+    let mut entity = SceneEntity {
+        timestamp: Some(foxglove_timestamp(time_ns)),
+        frame_id: frame_id.to_string(),
+        id: "centres-of-gravity".to_string(),
+        ..Default::default()
+    };
+    for (direction, figures, rgba) in [
+        (Direction::Cw, &f.cw, [1.0, 0.6, 0.1, 1.0]),
+        (Direction::Ccw, &f.ccw, [0.2, 0.9, 0.9, 1.0]),
+    ] {
+        let Some(first) = laps
+            .iter()
+            .find(|l| l.window.direction == direction && !l.bumps)
+        else {
+            continue;
+        };
+        let cg = first.start_in_world * Point2::new(figures.x_cg_m, figures.y_cg_m);
+        entity.spheres.push(sphere(cg, 0.08, rgba));
+        entity.texts.push(text(
+            cg,
+            format!(
+                "{direction} centre of gravity ({:+.1}, {:+.1}) mm, r {:.1} mm",
+                figures.x_cg_m * 1e3,
+                figures.y_cg_m * 1e3,
+                figures.r_cg_m * 1e3
+            ),
+            rgba,
+        ));
+    }
+    if let Some(first) = laps.first() {
+        entity.texts.push(text(
+            first.start_in_world.translation.vector.into(),
+            format!(
+                "E_max,syst {:.1} mm -> {:.1} mm, E_d {:.6}, E_b {:.6}",
+                f.e_max_syst_m * 1e3,
+                calibration.figures_after.e_max_syst_m * 1e3,
+                f.e_d,
+                f.e_b
+            ),
+            [1.0, 1.0, 1.0, 1.0],
+        ));
+    }
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![entity],
+    }
+}
+
+/// The `/umbmark/calibration` message.
+pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Calibration {
+    let f = &calibration.figures;
+    let c = &calibration.correction;
+    proto::Calibration {
+        timestamp: Some(timestamp(time_ns)),
+        laps_cw: f.cw.runs as u32,
+        laps_ccw: f.ccw.runs as u32,
+        x_cg_cw_m: f.cw.x_cg_m,
+        y_cg_cw_m: f.cw.y_cg_m,
+        x_cg_ccw_m: f.ccw.x_cg_m,
+        y_cg_ccw_m: f.ccw.y_cg_m,
+        r_cg_cw_m: f.cw.r_cg_m,
+        r_cg_ccw_m: f.ccw.r_cg_m,
+        e_max_syst_m: f.e_max_syst_m,
+        e_max_syst_after_m: calibration.figures_after.e_max_syst_m,
+        alpha_deg: f.alpha_deg,
+        beta_deg: f.beta_deg,
+        alpha_y_deg: f.alpha_y_deg,
+        beta_y_deg: f.beta_y_deg,
+        e_d: f.e_d,
+        e_b: f.e_b,
+        error_type: error_kind_label(f.error_type).to_string(),
+        nominal_wheelbase_m: calibration.robot.wheelbase_m,
+        nominal_wheel_diameter_m: calibration.robot.wheel_diameter_m,
+        wheelbase_m: c.wheelbase_m,
+        left_wheel_diameter_m: c.left_wheel_diameter_m,
+        right_wheel_diameter_m: c.right_wheel_diameter_m,
+        c_l: c.c_l,
+        c_r: c.c_r,
+        square_side_m: calibration.square_side_m,
+        e_theta_nonsys_avrg_rad: calibration
+            .nonsystematic
+            .map_or(0.0, |n| n.e_theta_nonsys_avrg_rad),
+        bump_runs: calibration.nonsystematic.map_or(0, |n| n.runs as u32),
+    }
+}
+
+/// The `umbmark.calibration` metadata record.
+pub fn calibration_metadata(calibration: &Calibration) -> BTreeMap<String, String> {
+    let f = &calibration.figures;
+    let c = &calibration.correction;
+    [
+        ("e_d", f.e_d),
+        ("e_b", f.e_b),
+        ("wheelbase_m", c.wheelbase_m),
+        ("left_wheel_diameter_m", c.left_wheel_diameter_m),
+        ("right_wheel_diameter_m", c.right_wheel_diameter_m),
+        ("c_l", c.c_l),
+        ("c_r", c.c_r),
+        ("e_max_syst_m", f.e_max_syst_m),
+        ("e_max_syst_after_m", calibration.figures_after.e_max_syst_m),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect()
+}
