@@ -1,0 +1,230 @@
+//! The MCAP copies `calibrate` and `correct` write. (The independent check
+//! of their content, with the Python readers and `pymcap-cli doctor`, is
+//! `tests/python/check_written.py`, run by `.ci/python-checks`.)
+
+mod common;
+
+use std::{collections::BTreeMap, path::Path, process::Command};
+
+use umbmark::read;
+
+fn umbmark(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_umbmark"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn topics(path: &Path) -> BTreeMap<String, u64> {
+    read::summarize(path)
+        .unwrap()
+        .channels
+        .into_iter()
+        .map(|c| (c.topic, c.message_count))
+        .collect()
+}
+
+#[test]
+fn calibrate_writes_the_input_plus_the_new_channels_byte_identically_each_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = common::fixture("umbmark-clean.mcap");
+    let mut outputs = Vec::new();
+    for run in ["a", "b"] {
+        let out = dir.path().join(run);
+        let output = umbmark(&[
+            "calibrate",
+            fixture.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            output.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        outputs.push(out.join("umbmark-clean/umbmark-clean.umbmark.mcap"));
+    }
+    assert_eq!(
+        std::fs::read(&outputs[0]).unwrap(),
+        std::fs::read(&outputs[1]).unwrap()
+    );
+    let input = topics(&fixture);
+    let written = topics(&outputs[0]);
+    for (topic, count) in &input {
+        assert_eq!(written.get(topic), Some(count), "{topic}");
+    }
+    let encoders = input["/wheel_encoders"];
+    assert_eq!(written["/umbmark/odometry/raw"], encoders); // 50 Hz < 100 Hz
+    assert_eq!(written["/umbmark/odometry/corrected"], encoders);
+    assert_eq!(written["/umbmark/laps"], 11); // ten laps and the centres of gravity
+    assert_eq!(written["/umbmark/calibration"], 1);
+    let summary = read::summarize(&outputs[0]).unwrap();
+    assert!(summary.metadata_record("umbmark.calibration").is_some());
+    assert!(summary.metadata_record("umbmark.robot").is_some());
+    assert_eq!(summary.attachments[0].name, "umbmark-report.json");
+    assert_eq!(summary.attachments[0].media_type, "application/json");
+    // No temporary files are left beside the outputs.
+    let leftovers: Vec<_> = std::fs::read_dir(outputs[0].parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn the_odometry_rate_is_capped_but_every_lap_start_and_end_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = common::fixture("umbmark-clean.mcap");
+    let out = dir.path();
+    let output = umbmark(&[
+        "calibrate",
+        fixture.to_str().unwrap(),
+        "--odometry-hz",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0));
+    let written = out.join("umbmark-clean/umbmark-clean.umbmark.mcap");
+    let count = topics(&written)["/umbmark/odometry/raw"];
+    let summary = read::summarize(&fixture).unwrap();
+    let span_s = (summary.end_time_ns.unwrap() - summary.start_time_ns.unwrap()) as f64 * 1e-9;
+    // 5 Hz over the span, plus the 20 lap starts and ends.
+    assert!(
+        count as f64 <= span_s * 5.0 + 21.0 + 1.0,
+        "{count} messages over {span_s} s"
+    );
+    assert!(count as f64 >= span_s * 5.0 * 0.9, "{count}");
+}
+
+#[test]
+fn report_only_writes_no_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = common::fixture("umbmark-clean.mcap");
+    let output = umbmark(&[
+        "calibrate",
+        fixture.to_str().unwrap(),
+        "--report-only",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0));
+    let files: Vec<_> = std::fs::read_dir(dir.path().join("umbmark-clean"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(files, ["report.json"]);
+}
+
+#[test]
+fn correct_applies_an_earlier_calibration_to_another_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path();
+    let calibrated = umbmark(&[
+        "calibrate",
+        common::fixture("umbmark-noisy.mcap").to_str().unwrap(),
+        "--report-only",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(calibrated.status.code(), Some(0));
+    let report = out.join("umbmark-noisy/report.json");
+    let target = common::fixture("umbmark-bumps.mcap");
+    let output = umbmark(&[
+        "correct",
+        "--calibration",
+        report.to_str().unwrap(),
+        target.to_str().unwrap(),
+        "--out",
+        out.join("corrected").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let written = out.join("corrected/umbmark-bumps/umbmark-bumps.umbmark.mcap");
+    let t = topics(&written);
+    assert_eq!(t["/umbmark/odometry/raw"], t["/wheel_encoders"]);
+    assert_eq!(t["/umbmark/odometry/corrected"], t["/wheel_encoders"]);
+    assert!(!t.contains_key("/umbmark/laps"));
+    // A file that is not a report is refused with its name.
+    let bad = umbmark(&[
+        "correct",
+        "--calibration",
+        target.to_str().unwrap(),
+        target.to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("umbmark-bumps.mcap"));
+}
+
+#[test]
+fn a_written_copy_calibrates_like_its_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = common::fixture("umbmark-carried.mcap");
+    let output = umbmark(&[
+        "calibrate",
+        fixture.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(0));
+    let copy = dir
+        .path()
+        .join("umbmark-carried/umbmark-carried.umbmark.mcap");
+    let (a, b) = (common::calibrate(&fixture), common::calibrate(&copy));
+    assert_eq!(a.figures, b.figures);
+    assert_eq!(a.correction, b.correction);
+}
+
+#[test]
+fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
+    let text =
+        std::fs::read_to_string(common::root().join("foxglove/umbmark.layout.json")).unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    let three_d = panels
+        .iter()
+        .find(|(id, _)| id.starts_with("3D!"))
+        .expect("a 3D panel")
+        .1;
+    for topic in [
+        umbmark::export::LAPS_TOPIC,
+        umbmark::export::RAW_ODOMETRY_TOPIC,
+        umbmark::export::CORRECTED_ODOMETRY_TOPIC,
+    ] {
+        assert_eq!(three_d["topics"][topic]["visible"], true, "{topic}");
+    }
+    let plotted: Vec<&str> = panels
+        .iter()
+        .filter(|(id, _)| id.starts_with("Plot!"))
+        .flat_map(|(_, p)| {
+            p["paths"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v["value"].as_str().unwrap())
+        })
+        .collect();
+    for topic in [
+        umbmark::export::RAW_ODOMETRY_TOPIC,
+        umbmark::export::CORRECTED_ODOMETRY_TOPIC,
+    ] {
+        assert!(
+            plotted
+                .iter()
+                .any(|p| p.starts_with(&format!("{topic}.pose.position.x"))),
+            "{topic}"
+        );
+    }
+    let raw = panels
+        .iter()
+        .find(|(id, _)| id.starts_with("RawMessages!"))
+        .expect("a Raw Messages panel")
+        .1;
+    assert_eq!(raw["topicPath"], umbmark::export::CALIBRATION_TOPIC);
+}
