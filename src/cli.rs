@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use umbmark::{
-    export::ExportOptions, pipeline::CalibrateOptions, read::SelectOptions, simulate::SimConfig,
+    batch::BatchOptions, config::Thresholds, export::ExportOptions, pipeline::CalibrateOptions,
+    read::SelectOptions, simulate::SimConfig,
 };
 
 /// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
@@ -30,6 +31,8 @@ pub struct Cli {
 pub enum Command {
     /// Find the cw/ccw laps, compute the UMBmark figures and the corrections.
     Calibrate(CalibrateArgs),
+    /// Calibrate, then compare with thresholds: exit 1 when one is exceeded (for CI).
+    Check(CheckArgs),
     /// Apply the calibration of an earlier report to other recordings.
     Correct(CorrectArgs),
     /// Show what an MCAP file holds and which channels umbmark would use.
@@ -45,28 +48,29 @@ pub struct InputArgs {
     /// `umbmark.robot` metadata record.
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
-    /// Topic of the wheel-encoder channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub encoders: Option<String>,
-    /// Topic of the ground-truth channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub ground_truth: Option<String>,
+    #[command(flatten)]
+    pub topics: TopicArgs,
 }
 
-/// `umbmark calibrate`.
+/// What a batch of runs reads and writes (`calibrate` and `check`).
 #[derive(Debug, Args)]
-pub struct CalibrateArgs {
-    /// Recordings (MCAP files); each is calibrated on its own.
+pub struct RunArgs {
+    /// Recordings: MCAP files, or folders searched for them (a rosbag2
+    /// folder is one recording). Each is calibrated on its own unless
+    /// `--group` is given.
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
-    /// Recordings of bump runs (extended UMBmark), compared with each input's bump-free runs.
+    /// Recordings of bump runs (extended UMBmark), compared with each run's bump-free laps.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub bumps: Vec<PathBuf>,
-    /// Output folder; each run writes `<out>/<input stem>/report.json`.
+    /// Pool the laps of all inputs into one run named NAME.
+    #[arg(long, value_name = "NAME")]
+    pub group: Option<String>,
+    /// Output folder; each run writes `<out>/<run>/`, the batch `<out>/summary.json` and `.md`.
     #[arg(long, value_name = "DIR", default_value = "umbmark-out")]
     pub out: PathBuf,
     /// Longest distance in time from a lap's start or end to the ground-truth sample used, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = positive_f64)]
     pub max_ground_truth_gap_s: f64,
     /// Write the reports only, no calibrated MCAP copies.
     #[arg(long)]
@@ -75,6 +79,96 @@ pub struct CalibrateArgs {
     pub export: ExportArgs,
     #[command(flatten)]
     pub input: InputArgs,
+}
+
+impl From<&RunArgs> for BatchOptions {
+    fn from(args: &RunArgs) -> Self {
+        Self {
+            calibrate: CalibrateOptions {
+                robot_file: args.input.robot.clone(),
+                select: SelectOptions::from(&args.input.topics),
+                max_ground_truth_gap_s: args.max_ground_truth_gap_s,
+                ..CalibrateOptions::default()
+            },
+            export: ExportOptions::from(&args.export),
+            out: args.out.clone(),
+            report_only: args.report_only,
+        }
+    }
+}
+
+/// Which channels to read when a file holds several candidates.
+#[derive(Debug, Args)]
+pub struct TopicArgs {
+    /// Topic of the wheel-encoder channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub encoders: Option<String>,
+    /// Topic of the ground-truth channel, when a file holds several.
+    #[arg(long, value_name = "TOPIC")]
+    pub ground_truth: Option<String>,
+}
+
+impl From<&TopicArgs> for SelectOptions {
+    fn from(args: &TopicArgs) -> Self {
+        Self {
+            encoders_topic: args.encoders.clone(),
+            ground_truth_topic: args.ground_truth.clone(),
+        }
+    }
+}
+
+/// `umbmark calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// `umbmark check`: thresholds from flags override the `--config` file's `[check]` table.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// TOML file whose `[check]` table holds the thresholds.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Write JUnit XML here: one test case per run and threshold.
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<PathBuf>,
+    /// Largest E_max,syst before correction, m.
+    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
+    pub max_e_max_syst_m: Option<f64>,
+    /// Largest E_max,syst after correction, m.
+    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
+    pub max_e_max_syst_after_m: Option<f64>,
+    /// Largest |E_d - 1|.
+    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
+    pub max_ed_deviation: Option<f64>,
+    /// Largest |E_b - 1|.
+    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
+    pub max_eb_deviation: Option<f64>,
+    /// Fewest laps in each direction.
+    #[arg(long, value_name = "N")]
+    pub min_laps_per_direction: Option<u32>,
+}
+
+impl From<&CheckArgs> for Thresholds {
+    fn from(args: &CheckArgs) -> Self {
+        Self {
+            max_e_max_syst_m: args.max_e_max_syst_m,
+            max_e_max_syst_after_m: args.max_e_max_syst_after_m,
+            max_ed_deviation: args.max_ed_deviation,
+            max_eb_deviation: args.max_eb_deviation,
+            min_laps_per_direction: args.min_laps_per_direction,
+        }
+    }
+}
+
+fn non_negative_f64(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(value) if value.is_finite() && value >= 0.0 => Ok(value),
+        _ => Err(format!("expected a number >= 0, got {text:?}")),
+    }
 }
 
 /// Options of the written MCAP copies.
@@ -114,41 +208,8 @@ pub struct CorrectArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub export: ExportArgs,
-    /// Topic of the wheel-encoder channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub encoders: Option<String>,
-    /// Topic of the ground-truth channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub ground_truth: Option<String>,
-}
-
-impl From<&CorrectArgs> for SelectOptions {
-    fn from(args: &CorrectArgs) -> Self {
-        Self {
-            encoders_topic: args.encoders.clone(),
-            ground_truth_topic: args.ground_truth.clone(),
-        }
-    }
-}
-
-impl From<&CalibrateArgs> for CalibrateOptions {
-    fn from(args: &CalibrateArgs) -> Self {
-        Self {
-            robot_file: args.input.robot.clone(),
-            select: SelectOptions::from(&args.input),
-            max_ground_truth_gap_s: args.max_ground_truth_gap_s,
-            ..Self::default()
-        }
-    }
-}
-
-impl From<&InputArgs> for SelectOptions {
-    fn from(args: &InputArgs) -> Self {
-        Self {
-            encoders_topic: args.encoders.clone(),
-            ground_truth_topic: args.ground_truth.clone(),
-        }
-    }
+    #[command(flatten)]
+    pub topics: TopicArgs,
 }
 
 /// `umbmark info`.
@@ -160,21 +221,8 @@ pub struct InfoArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Topic of the wheel-encoder channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub encoders: Option<String>,
-    /// Topic of the ground-truth channel, when a file holds several.
-    #[arg(long, value_name = "TOPIC")]
-    pub ground_truth: Option<String>,
-}
-
-impl From<&InfoArgs> for SelectOptions {
-    fn from(args: &InfoArgs) -> Self {
-        Self {
-            encoders_topic: args.encoders.clone(),
-            ground_truth_topic: args.ground_truth.clone(),
-        }
-    }
+    #[command(flatten)]
+    pub topics: TopicArgs,
 }
 
 /// `umbmark simulate`: flags override the `--config` TOML file, which
@@ -328,12 +376,46 @@ mod tests {
         let Command::Calibrate(args) = cli.command else {
             panic!("not calibrate")
         };
-        assert_eq!(args.inputs.len(), 2);
-        assert_eq!(args.bumps, vec![PathBuf::from("c.mcap")]);
-        let options = CalibrateOptions::from(&args);
-        assert_eq!(options.select.encoders_topic.as_deref(), Some("/enc"));
-        assert_eq!(options.robot_file, Some(PathBuf::from("r.toml")));
+        assert_eq!(args.run.inputs.len(), 2);
+        assert_eq!(args.run.bumps, vec![PathBuf::from("c.mcap")]);
+        let options = BatchOptions::from(&args.run);
+        assert_eq!(
+            options.calibrate.select.encoders_topic.as_deref(),
+            Some("/enc")
+        );
+        assert_eq!(options.calibrate.robot_file, Some(PathBuf::from("r.toml")));
+        assert_eq!(options.out, PathBuf::from("o"));
         assert!(Cli::try_parse_from(["umbmark", "calibrate"]).is_err());
+    }
+
+    #[test]
+    fn parses_check() {
+        let cli = Cli::try_parse_from([
+            "umbmark",
+            "check",
+            "fixtures",
+            "--config",
+            "ci.toml",
+            "--junit",
+            "j.xml",
+            "--max-e-max-syst-m",
+            "0.3",
+            "--min-laps-per-direction",
+            "5",
+            "--group",
+            "all",
+        ])
+        .unwrap();
+        let Command::Check(args) = cli.command else {
+            panic!("not check")
+        };
+        let t = Thresholds::from(&args);
+        assert_eq!(t.max_e_max_syst_m, Some(0.3));
+        assert_eq!(t.min_laps_per_direction, Some(5));
+        assert_eq!(args.run.group.as_deref(), Some("all"));
+        assert!(
+            Cli::try_parse_from(["umbmark", "check", "x", "--max-ed-deviation", "-1"]).is_err()
+        );
     }
 
     #[test]

@@ -346,3 +346,119 @@ mod tests {
         }
     }
 }
+
+/// Thresholds of `umbmark check`, from flags or a TOML file's `[check]` table.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Thresholds {
+    /// Largest `E_max,syst` before correction, m.
+    pub max_e_max_syst_m: Option<f64>,
+    /// Largest `E_max,syst` after correction, m.
+    pub max_e_max_syst_after_m: Option<f64>,
+    /// Largest `|E_d - 1|`.
+    pub max_ed_deviation: Option<f64>,
+    /// Largest `|E_b - 1|`.
+    pub max_eb_deviation: Option<f64>,
+    /// Fewest laps in each direction.
+    pub min_laps_per_direction: Option<u32>,
+}
+
+impl Thresholds {
+    /// The `[check]` table of a TOML file (absent: no thresholds).
+    pub fn from_toml(path: &std::path::Path, text: &str) -> Result<Self> {
+        #[derive(serde::Deserialize)]
+        struct File {
+            #[serde(default)]
+            check: Option<Thresholds>,
+        }
+        let toml_error = |e: toml::de::Error| ConfigError::Toml {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        };
+        // Other tables and keys (robot parameters) belong to other readers.
+        let table: toml::Table = text.parse().map_err(toml_error)?;
+        let check = table.get("check").cloned();
+        let file: File = toml::Value::Table(toml::Table::from_iter(
+            check.map(|c| ("check".to_string(), c)),
+        ))
+        .try_into()
+        .map_err(toml_error)?;
+        let thresholds = file.check.unwrap_or_default();
+        thresholds.validate().map_err(|reason| ConfigError::Toml {
+            path: path.to_path_buf(),
+            reason,
+        })?;
+        Ok(thresholds)
+    }
+
+    /// These thresholds, each replaced by `over`'s where that one is set.
+    pub fn overridden_by(self, over: Thresholds) -> Self {
+        Self {
+            max_e_max_syst_m: over.max_e_max_syst_m.or(self.max_e_max_syst_m),
+            max_e_max_syst_after_m: over.max_e_max_syst_after_m.or(self.max_e_max_syst_after_m),
+            max_ed_deviation: over.max_ed_deviation.or(self.max_ed_deviation),
+            max_eb_deviation: over.max_eb_deviation.or(self.max_eb_deviation),
+            min_laps_per_direction: over.min_laps_per_direction.or(self.min_laps_per_direction),
+        }
+    }
+
+    /// Whether any threshold is set.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Refuses negative or non-finite limits, naming the key.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        for (key, value) in [
+            ("max_e_max_syst_m", self.max_e_max_syst_m),
+            ("max_e_max_syst_after_m", self.max_e_max_syst_after_m),
+            ("max_ed_deviation", self.max_ed_deviation),
+            ("max_eb_deviation", self.max_eb_deviation),
+        ] {
+            if let Some(value) = value
+                && !(value.is_finite() && value >= 0.0)
+            {
+                return Err(format!("[check] {key} = {value}: must be a number >= 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod threshold_tests {
+    use super::*;
+
+    #[test]
+    fn reads_the_check_table_and_lets_flags_win() {
+        let text =
+            "wheelbase_m = 0.3\n[check]\nmax_e_max_syst_m = 0.3\nmin_laps_per_direction = 5\n";
+        let file = Thresholds::from_toml("ci.toml".as_ref(), text).unwrap();
+        assert_eq!(file.max_e_max_syst_m, Some(0.3));
+        assert_eq!(file.min_laps_per_direction, Some(5));
+        let flags = Thresholds {
+            max_e_max_syst_m: Some(0.2),
+            ..Thresholds::default()
+        };
+        let merged = file.overridden_by(flags);
+        assert_eq!(merged.max_e_max_syst_m, Some(0.2));
+        assert_eq!(merged.min_laps_per_direction, Some(5));
+        assert!(
+            Thresholds::from_toml("ci.toml".as_ref(), "")
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn unknown_or_bad_thresholds_name_the_key_and_file() {
+        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmax_emax = 1\n").unwrap_err();
+        assert!(
+            e.to_string().contains("max_emax") && e.to_string().contains("ci.toml"),
+            "{e}"
+        );
+        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmax_ed_deviation = -1\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("max_ed_deviation"), "{e}");
+    }
+}

@@ -22,7 +22,7 @@ use crate::{
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, PipelineError, Result},
+    pipeline::{Calibration, InputResult, PipelineError, Result, lap_path},
     read::{self, ChannelKind, SelectedChannel},
     report::foxglove as render,
     samples::{PoseSample, Sample},
@@ -272,8 +272,7 @@ pub fn write_calibrated(
         .clone()
         .unwrap_or_else(|| "world".to_string());
     let nominal = OdometryParams::nominal(&calibration.robot);
-    let c = &calibration.correction;
-    let corrected = OdometryParams::corrected(&calibration.robot, c.c_l, c.c_r, c.wheelbase_m);
+    let corrected = calibration.corrected_params();
     let start = laps
         .first()
         .map_or(Pose2::identity(), |(_, l)| l.start_in_world);
@@ -290,18 +289,13 @@ pub fn write_calibrated(
 
     let mut messages = Vec::new();
     for (index, lap) in &laps {
-        let path = |params| {
-            let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
-            lap.window
-                .encoders
-                .iter()
-                .map(|s| {
-                    reckoner.update(s);
-                    reckoner.pose()
-                })
-                .collect::<Vec<_>>()
-        };
-        let scene = render::lap_entity(index + 1, lap, &path(nominal), &path(corrected), &frame_id);
+        let scene = render::lap_entity(
+            index + 1,
+            lap,
+            &lap_path(nominal, lap),
+            &lap_path(corrected, lap),
+            &frame_id,
+        );
         messages.push(Pending {
             log_time_ns: log_time(lap.window.end_time_ns),
             channel: 0,

@@ -23,6 +23,8 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod batch;
+pub mod check;
 pub mod config;
 pub mod export;
 pub mod laps;

@@ -15,12 +15,14 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use rayon::prelude::*;
 
-use cli::{CalibrateArgs, Cli, Command, CorrectArgs, InfoArgs, SimulateArgs};
+use cli::{CalibrateArgs, CheckArgs, Cli, Command, CorrectArgs, InfoArgs, RunArgs, SimulateArgs};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use umbmark::{
+    batch::{self, BatchOptions},
+    config::Thresholds,
     export::{self, ExportOptions},
-    pipeline::{self, CalibrateOptions, Input},
     read::{self, Role, SelectOptions},
-    report::{self, json::Report},
+    report::json::Report,
     simulate, write,
 };
 
@@ -65,7 +67,8 @@ fn main() -> ExitCode {
         .format_target(false)
         .init();
     let result = match &cli.command {
-        Command::Calibrate(args) => calibrate(args),
+        Command::Calibrate(args) => calibrate(args, cli.quiet),
+        Command::Check(args) => check(args, cli.quiet),
         Command::Correct(args) => correct(args),
         Command::Info(args) => info(args),
         Command::Simulate(args) => simulate(args),
@@ -104,7 +107,7 @@ fn simulate(args: &SimulateArgs) -> Result<Outcome> {
 }
 
 fn info(args: &InfoArgs) -> Result<Outcome> {
-    let select = SelectOptions::from(args);
+    let select = SelectOptions::from(&args.topics);
     let mut outcome = Outcome::Success;
     let mut out = std::io::stdout().lock();
     let mut json = Vec::new();
@@ -146,67 +149,103 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
     Ok(outcome)
 }
 
-fn calibrate(args: &CalibrateArgs) -> Result<Outcome> {
-    let options = CalibrateOptions::from(args);
-    let all_inputs: Vec<PathBuf> = args.inputs.iter().chain(&args.bumps).cloned().collect();
-    let stems = output_names(&args.inputs);
-    let runs: Vec<Result<pipeline::Calibration>> = args
-        .inputs
-        .par_iter()
-        .map(|path| {
-            let mut inputs = vec![Input {
-                path: path.clone(),
-                bumps: false,
-            }];
-            inputs.extend(args.bumps.iter().map(|path| Input {
-                path: path.clone(),
-                bumps: true,
-            }));
-            pipeline::calibrate(&inputs, &options).map_err(anyhow::Error::from)
+/// Plans and runs a batch with a progress bar on stderr (drawn only when
+/// stderr is a terminal); prints each run's summary to stdout and writes
+/// the batch summary.
+fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
+    let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
+    let options = BatchOptions::from(args);
+    let progress = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(runs.len() as u64), ProgressDrawTarget::stderr())
+    };
+    progress.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs {msg}",
+        )
+        .expect("a valid template"),
+    );
+    let results = batch::run_all(&runs, &options, &|result| {
+        progress.inc(1);
+        progress.set_message(result.row.name.clone());
+    });
+    progress.finish_and_clear();
+    let mut stdout = std::io::stdout().lock();
+    for result in &results {
+        match result.row.status {
+            batch::Status::Failed => eprintln!(
+                "error: {}",
+                result.row.note.as_deref().unwrap_or("the run failed")
+            ),
+            _ => stdout.write_all(result.text.as_bytes())?,
+        }
+    }
+    batch::write_summary(&results, &args.out)?;
+    writeln!(stdout, "summary: {}", args.out.join("summary.md").display())?;
+    Ok(results)
+}
+
+fn run_outcome(results: &[batch::RunResult]) -> Outcome {
+    let outcomes: Vec<Outcome> = results
+        .iter()
+        .map(|r| match r.row.status {
+            batch::Status::Ok => Outcome::Success,
+            batch::Status::Partial => Outcome::Partial,
+            batch::Status::Failed => Outcome::Failure,
         })
         .collect();
-    let mut outcomes = Vec::new();
-    let mut stdout = std::io::stdout().lock();
-    for (stem, run) in stems.iter().zip(runs) {
-        let outcome = (|| -> Result<Outcome> {
-            let calibration = run?;
-            let folder = args.out.join(stem);
-            let report_path = folder.join("report.json");
-            write::refuse_input(&report_path, &all_inputs)?;
-            let json = Report::new(&calibration).to_json();
-            let mut written = Vec::new();
-            if !args.report_only {
-                for input in &calibration.inputs {
-                    let destination = export::output_path(&folder, &input.input.path);
-                    written.push(export::write_calibrated(
-                        &calibration,
-                        input,
-                        &destination,
-                        &json,
-                        &all_inputs,
-                        ExportOptions::from(&args.export),
-                    )?);
-                }
-            }
-            write::write_file(&report_path, json.as_bytes())?;
-            report::summary(&calibration, &mut stdout)?;
-            writeln!(stdout, "  report: {}", report_path.display())?;
-            for path in written {
-                writeln!(stdout, "  recording: {}", path.display())?;
-            }
-            Ok(if calibration.lost_something() {
-                Outcome::Partial
-            } else {
-                Outcome::Success
-            })
-        })()
-        .unwrap_or_else(|error| {
-            eprintln!("error: {error:#}");
-            Outcome::Failure
-        });
-        outcomes.push(outcome);
+    batch_outcome(&outcomes)
+}
+
+fn calibrate(args: &CalibrateArgs, quiet: bool) -> Result<Outcome> {
+    let results = run_batch(&args.run, quiet)?;
+    Ok(run_outcome(&results))
+}
+
+/// `check`: 1 when a threshold is exceeded, else 3 when a recording could
+/// not be processed, else 0.
+fn check(args: &CheckArgs, quiet: bool) -> Result<Outcome> {
+    let from_file = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            Thresholds::from_toml(path, &text)?
+        }
+        None => Thresholds::default(),
+    };
+    let thresholds = from_file.overridden_by(Thresholds::from(args));
+    if thresholds.is_empty() {
+        log::warn!(
+            "no thresholds given (flags or the [check] table of --config): only calibration failures fail the check"
+        );
     }
-    Ok(batch_outcome(&outcomes))
+    let results = run_batch(&args.run, quiet)?;
+    let verdicts: Vec<_> = results
+        .iter()
+        .flat_map(|r| umbmark::check::evaluate(&r.row, &thresholds))
+        .collect();
+    let mut stdout = std::io::stdout().lock();
+    for verdict in &verdicts {
+        let mark = if verdict.passed { "pass" } else { "FAIL" };
+        writeln!(stdout, "{mark}: {}", verdict.message)?;
+    }
+    if let Some(path) = &args.junit {
+        write::write_file(path, umbmark::report::junit::render(&verdicts).as_bytes())?;
+    }
+    let exceeded = verdicts
+        .iter()
+        .any(|v| !v.passed && v.threshold != "calibrate");
+    let unprocessed = results
+        .iter()
+        .any(|r| r.row.status == batch::Status::Failed);
+    Ok(if exceeded {
+        Outcome::Failure
+    } else if unprocessed {
+        Outcome::Partial
+    } else {
+        Outcome::Success
+    })
 }
 
 fn correct(args: &CorrectArgs) -> Result<Outcome> {
@@ -221,7 +260,7 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
         square_side_m: Some(report.robot.square_side_m),
         counter_bits: report.robot.counter_bits,
     };
-    let select = SelectOptions::from(args);
+    let select = SelectOptions::from(&args.topics);
     let mut all_inputs = args.inputs.clone();
     all_inputs.push(args.calibration.clone());
     let stems = output_names(&args.inputs);

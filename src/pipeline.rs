@@ -17,7 +17,7 @@ use crate::{
     config::{self, RawParams, RobotParams},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
-    odometry::{OdometryParams, integrate},
+    odometry::{DeadReckoner, OdometryParams, integrate},
     read::{self, SampleStats, SelectOptions, Selection},
     samples::{PoseSample, Sample},
     umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
@@ -49,6 +49,12 @@ pub enum PipelineError {
         inputs: String,
         /// How many stretches were skipped.
         skipped: usize,
+    },
+    /// A figure could not be drawn.
+    #[error("{reason}")]
+    Render {
+        /// What went wrong.
+        reason: String,
     },
     /// An output could not be written.
     #[error(transparent)]
@@ -196,6 +202,12 @@ pub struct Calibration {
 }
 
 impl Calibration {
+    /// The odometry with the corrected parameters.
+    pub fn corrected_params(&self) -> OdometryParams {
+        let c = &self.correction;
+        OdometryParams::corrected(&self.robot, c.c_l, c.c_r, c.wheelbase_m)
+    }
+
     /// Whether anything was skipped or lost (exit code 3).
     pub fn lost_something(&self) -> bool {
         !self.skipped.is_empty()
@@ -430,6 +442,19 @@ fn measure_lap(
         error_after: None,
         truth_path,
     })
+}
+
+/// The dead-reckoned path of a lap from its true start.
+pub fn lap_path(params: OdometryParams, lap: &MeasuredLap) -> Vec<Pose2> {
+    let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
+    lap.window
+        .encoders
+        .iter()
+        .map(|s| {
+            reckoner.update(s);
+            reckoner.pose()
+        })
+        .collect()
 }
 
 /// Calibrates from the laps of `inputs` (one run).

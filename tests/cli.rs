@@ -2,18 +2,9 @@
 
 mod common;
 
+use common::{text, umbmark};
+
 use std::{path::Path, process::Command};
-
-fn umbmark(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_umbmark"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
 
 #[test]
 fn calibrate_writes_the_report_with_the_documented_keys() {

@@ -4,16 +4,11 @@
 
 mod common;
 
-use std::{collections::BTreeMap, path::Path, process::Command};
+use common::umbmark;
+
+use std::{collections::BTreeMap, path::Path};
 
 use umbmark::read;
-
-fn umbmark(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_umbmark"))
-        .args(args)
-        .output()
-        .expect("runs")
-}
 
 fn topics(path: &Path) -> BTreeMap<String, u64> {
     read::summarize(path)
@@ -111,11 +106,15 @@ fn report_only_writes_no_recording() {
         dir.path().to_str().unwrap(),
     ]);
     assert_eq!(output.status.code(), Some(0));
-    let files: Vec<_> = std::fs::read_dir(dir.path().join("umbmark-clean"))
+    let mut files: Vec<_> = std::fs::read_dir(dir.path().join("umbmark-clean"))
         .unwrap()
-        .map(|e| e.unwrap().file_name())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(files, ["report.json"]);
+    files.sort();
+    assert_eq!(
+        files,
+        ["paths.svg", "report.json", "report.md", "return-errors.svg"]
+    );
 }
 
 #[test]

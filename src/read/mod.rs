@@ -82,6 +82,14 @@ pub enum ReadError {
         /// The matching channels, as `topic (schema)`.
         candidates: Vec<String>,
     },
+    /// A folder given as input holds no recording.
+    #[error(
+        "{path}: no recordings in this folder (looked for *.mcap files and rosbag2 folders with metadata.yaml)"
+    )]
+    NoRecordings {
+        /// The folder.
+        path: PathBuf,
+    },
     /// The requested topic exists but its schema is not one umbmark reads for the role.
     #[error(
         "{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})"
@@ -248,6 +256,51 @@ impl RecordingSummary {
             .find(|(record_name, _)| record_name == name)
             .map(|(_, values)| values)
     }
+}
+
+/// Name of the file that makes a folder a rosbag2 recording.
+pub const ROSBAG2_METADATA: &str = "metadata.yaml";
+
+/// The recordings among `paths`: files as given; folders searched
+/// recursively for `*.mcap` files, a folder holding a rosbag2
+/// `metadata.yaml` being one recording. Each folder's finds are sorted by
+/// path; a folder without any is an error.
+pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut found: Vec<PathBuf> = Vec::new();
+    for path in paths {
+        let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        if !metadata.is_dir() || path.join(ROSBAG2_METADATA).is_file() {
+            found.push(path.clone());
+            continue;
+        }
+        let mut in_folder = Vec::new();
+        let mut walk = walkdir::WalkDir::new(path).sort_by_file_name().into_iter();
+        while let Some(entry) = walk.next() {
+            let entry = entry.map_err(|e| ReadError::Io {
+                path: e.path().map_or_else(|| path.clone(), Path::to_path_buf),
+                source: e
+                    .into_io_error()
+                    .unwrap_or_else(|| std::io::Error::other("walk failed")),
+            })?;
+            let is_dir = entry.file_type().is_dir();
+            if is_dir && entry.depth() > 0 && entry.path().join(ROSBAG2_METADATA).is_file() {
+                in_folder.push(entry.path().to_path_buf());
+                walk.skip_current_dir();
+            } else if !is_dir && entry.path().extension().is_some_and(|e| e == "mcap") {
+                in_folder.push(entry.path().to_path_buf());
+            }
+        }
+        if in_folder.is_empty() {
+            return Err(ReadError::NoRecordings { path: path.clone() });
+        }
+        found.extend(in_folder);
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    found.retain(|p| seen.insert(p.clone()));
+    Ok(found)
 }
 
 /// Reads the whole recording once and says what it holds.

@@ -8,6 +8,9 @@
 pub mod foxglove;
 pub mod info;
 pub mod json;
+pub mod junit;
+pub mod markdown;
+pub mod plots;
 
 use std::io::{self, Write};
 

@@ -1,7 +1,10 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output},
+};
 
 use umbmark::{
     pipeline::{self, CalibrateOptions, Calibration, Input},
@@ -53,4 +56,17 @@ pub fn variants_dir() -> Option<PathBuf> {
         );
         None
     }
+}
+
+/// Runs the `umbmark` binary.
+pub fn umbmark(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_umbmark"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// Bytes as text, for assertions.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
 }

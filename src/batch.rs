@@ -1,0 +1,356 @@
+//! Runs many recordings at once: plans the runs (each recording its own, or
+//! all pooled under `--group`), calibrates them in parallel, writes each
+//! run's outputs, and the summary over all of them. One run failing does
+//! not stop the others.
+//!
+//! In: input paths (files and folders) and [`BatchOptions`]. Out: per run
+//! `report.json`, `report.md`, `return-errors.svg`, `paths.svg` and the
+//! calibrated MCAP copies under `<out>/<run>/`; `<out>/summary.json` and
+//! `<out>/summary.md`; a [`RunResult`] per run.
+
+use std::{
+    collections::BTreeSet,
+    io::Write,
+    path::{Path, PathBuf},
+};
+
+use rayon::prelude::*;
+
+use crate::{
+    export::{self, ExportOptions},
+    math::Pose2,
+    odometry::OdometryParams,
+    pipeline::{self, CalibrateOptions, Calibration, Input, lap_path},
+    read,
+    report::{self, json::Report, plots},
+    umbmark::Direction,
+    write,
+};
+
+/// One calibration: its name (the output folder) and recordings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// Name of the run and of its folder under the output folder.
+    pub name: String,
+    /// Its recordings.
+    pub inputs: Vec<Input>,
+}
+
+/// Options of a batch.
+#[derive(Debug, Clone, Default)]
+pub struct BatchOptions {
+    /// Calibration options.
+    pub calibrate: CalibrateOptions,
+    /// Options of the MCAP copies.
+    pub export: ExportOptions,
+    /// The output folder.
+    pub out: PathBuf,
+    /// Write the reports only, no MCAP copies.
+    pub report_only: bool,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Calibrated, nothing lost.
+    Ok,
+    /// Calibrated, but something was skipped or lost.
+    Partial,
+    /// Not calibrated.
+    Failed,
+}
+
+/// A row of the summary: one run's figures.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunRow {
+    /// The run.
+    pub name: String,
+    /// Its recordings.
+    pub inputs: Vec<PathBuf>,
+    /// How it ended.
+    pub status: Status,
+    /// Why it failed, or what was lost.
+    pub note: Option<String>,
+    /// Bump-free cw laps.
+    pub laps_cw: usize,
+    /// Bump-free ccw laps.
+    pub laps_ccw: usize,
+    /// `E_max,syst` before correction, m.
+    pub e_max_syst_m: Option<f64>,
+    /// `E_max,syst` after correction, m.
+    pub e_max_syst_after_m: Option<f64>,
+    /// `E_d`.
+    pub e_d: Option<f64>,
+    /// `E_b`.
+    pub e_b: Option<f64>,
+    /// The run's report.
+    pub report: Option<PathBuf>,
+}
+
+/// What a run gave.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Its summary row.
+    pub row: RunRow,
+    /// The human summary for stdout (empty when the run failed).
+    pub text: String,
+}
+
+/// Plans the runs of a batch: the recordings found among `paths` (see
+/// [`read::find_recordings`]), each its own run named after its stem, or
+/// all in one run named `group`. Bump recordings join every run.
+pub fn plan(paths: &[PathBuf], bumps: &[PathBuf], group: Option<&str>) -> read::Result<Vec<Run>> {
+    let recordings = read::find_recordings(paths)?;
+    let bumps: Vec<Input> = read::find_recordings(bumps)?
+        .into_iter()
+        .map(|path| Input { path, bumps: true })
+        .collect();
+    let plain = |path: &PathBuf| Input {
+        path: path.clone(),
+        bumps: false,
+    };
+    if let Some(name) = group {
+        let mut inputs: Vec<Input> = recordings.iter().map(plain).collect();
+        inputs.extend(bumps);
+        return Ok(vec![Run {
+            name: name.to_string(),
+            inputs,
+        }]);
+    }
+    let mut seen = BTreeSet::new();
+    Ok(recordings
+        .iter()
+        .map(|path| {
+            let stem = path
+                .file_stem()
+                .map_or_else(|| "run".to_string(), |s| s.to_string_lossy().into_owned());
+            let mut name = stem.clone();
+            let mut n = 2;
+            while !seen.insert(name.clone()) {
+                name = format!("{stem}-{n}");
+                n += 1;
+            }
+            let mut inputs = vec![plain(path)];
+            inputs.extend(bumps.iter().cloned());
+            Run { name, inputs }
+        })
+        .collect())
+}
+
+fn xy(poses: &[Pose2]) -> Vec<(f64, f64)> {
+    poses
+        .iter()
+        .map(|p| (p.translation.x, p.translation.y))
+        .collect()
+}
+
+/// Writes the outputs of a calibrated run into `folder`; returns the
+/// report's path and the MCAP copies.
+fn write_outputs(
+    run: &Run,
+    calibration: &Calibration,
+    folder: &Path,
+    options: &BatchOptions,
+) -> pipeline::Result<(PathBuf, Vec<PathBuf>)> {
+    let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
+    let report = Report::new(calibration);
+    let json = report.to_json();
+    let mut markdown = Vec::new();
+    report::markdown::render(&report, &run.name, &mut markdown).expect("writing to a Vec");
+    let nominal = OdometryParams::nominal(&calibration.robot);
+    let corrected = calibration.corrected_params();
+    // Each lap in its own start frame, so that all laps overlay one square.
+    let paths: Vec<plots::LapPaths> = calibration
+        .laps
+        .iter()
+        .map(|lap| {
+            let lap_from_world = lap.start_in_world.inverse();
+            let in_lap = |params| {
+                xy(&lap_path(params, lap)
+                    .iter()
+                    .map(|p| lap_from_world * p)
+                    .collect::<Vec<_>>())
+            };
+            plots::LapPaths {
+                truth: xy(&lap
+                    .truth_path
+                    .iter()
+                    .map(|s| lap_from_world * s.pose_in_world)
+                    .collect::<Vec<_>>()),
+                raw: in_lap(nominal),
+                corrected: in_lap(corrected),
+            }
+        })
+        .collect();
+    let figures = [
+        (
+            "return-errors.svg",
+            plots::return_errors_svg(&report, &format!("{}: return positions", run.name)),
+        ),
+        (
+            "paths.svg",
+            plots::paths_svg(&paths, &format!("{}: paths", run.name)),
+        ),
+    ];
+    let mut files = vec![
+        ("report.json", json.clone().into_bytes()),
+        ("report.md", markdown),
+    ];
+    for (name, svg) in figures {
+        files.push((
+            name,
+            svg.map_err(|reason| pipeline::PipelineError::Render { reason })?
+                .into_bytes(),
+        ));
+    }
+    for (name, _) in &files {
+        write::refuse_input(&folder.join(name), &inputs)?;
+    }
+    let mut copies = Vec::new();
+    if !options.report_only {
+        for input in &calibration.inputs {
+            let destination = export::output_path(folder, &input.input.path);
+            copies.push(export::write_calibrated(
+                calibration,
+                input,
+                &destination,
+                &json,
+                &inputs,
+                options.export,
+            )?);
+        }
+    }
+    for (name, bytes) in &files {
+        write::write_file(&folder.join(name), bytes)?;
+    }
+    Ok((folder.join("report.json"), copies))
+}
+
+fn laps_in(calibration: &Calibration, direction: Direction) -> usize {
+    calibration
+        .laps
+        .iter()
+        .filter(|l| !l.bumps && l.window.direction == direction)
+        .count()
+}
+
+/// Calibrates one run and writes its outputs.
+pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
+    let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
+    let failed = |error: String| RunResult {
+        row: RunRow {
+            name: run.name.clone(),
+            inputs: inputs.clone(),
+            status: Status::Failed,
+            note: Some(error),
+            laps_cw: 0,
+            laps_ccw: 0,
+            e_max_syst_m: None,
+            e_max_syst_after_m: None,
+            e_d: None,
+            e_b: None,
+            report: None,
+        },
+        text: String::new(),
+    };
+    let calibration = match pipeline::calibrate(&run.inputs, &options.calibrate) {
+        Ok(calibration) => calibration,
+        Err(error) => return failed(error.to_string()),
+    };
+    let folder = options.out.join(&run.name);
+    let (report_path, copies) = match write_outputs(run, &calibration, &folder, options) {
+        Ok(written) => written,
+        Err(error) => return failed(error.to_string()),
+    };
+    let mut text = Vec::new();
+    report::summary(&calibration, &mut text).expect("writing to a Vec");
+    writeln!(text, "  report: {}", report_path.display()).expect("writing to a Vec");
+    for copy in &copies {
+        writeln!(text, "  recording: {}", copy.display()).expect("writing to a Vec");
+    }
+    let lost = calibration.lost_something();
+    RunResult {
+        row: RunRow {
+            name: run.name.clone(),
+            inputs,
+            status: if lost { Status::Partial } else { Status::Ok },
+            note: lost.then(|| {
+                let skipped = calibration.skipped.len();
+                let mut notes = calibration.warnings.clone();
+                if skipped > 0 {
+                    notes.insert(0, format!("{skipped} stretches skipped"));
+                }
+                notes.join("; ")
+            }),
+            laps_cw: laps_in(&calibration, Direction::Cw),
+            laps_ccw: laps_in(&calibration, Direction::Ccw),
+            e_max_syst_m: Some(calibration.figures.e_max_syst_m),
+            e_max_syst_after_m: Some(calibration.figures_after.e_max_syst_m),
+            e_d: Some(calibration.figures.e_d),
+            e_b: Some(calibration.figures.e_b),
+            report: Some(report_path),
+        },
+        text: String::from_utf8(text).expect("the summary is UTF-8"),
+    }
+}
+
+/// Runs every run of a batch in parallel; `done` is called as each
+/// finishes. Results come back in the order of `runs`.
+pub fn run_all(
+    runs: &[Run],
+    options: &BatchOptions,
+    done: &(dyn Fn(&RunResult) + Sync),
+) -> Vec<RunResult> {
+    runs.par_iter()
+        .map(|run| {
+            let result = run_one(run, options);
+            done(&result);
+            result
+        })
+        .collect()
+}
+
+/// Writes `summary.json` and `summary.md` of a batch into the output folder.
+pub fn write_summary(results: &[RunResult], out: &Path) -> write::Result<()> {
+    let rows: Vec<&RunRow> = results.iter().map(|r| &r.row).collect();
+    let json = serde_json::json!({ "schema_version": 1, "runs": rows });
+    let mut text = serde_json::to_string_pretty(&json).expect("rows serialise");
+    text.push('\n');
+    write::write_file(&out.join("summary.json"), text.as_bytes())?;
+    let mut md = Vec::new();
+    render_summary_markdown(&rows, &mut md).expect("writing to a Vec");
+    write::write_file(&out.join("summary.md"), &md)?;
+    Ok(())
+}
+
+fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::Result<()> {
+    let mm = |m: Option<f64>| m.map_or("-".to_string(), |m| format!("{:.1}", m * 1e3));
+    let ratio = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.6}"));
+    writeln!(out, "# UMBmark summary\n")?;
+    writeln!(
+        out,
+        "| run | laps cw | laps ccw | E_max,syst (mm) | after (mm) | E_d | E_b | status | note |"
+    )?;
+    writeln!(out, "|---|---:|---:|---:|---:|---:|---:|---|---|")?;
+    for row in rows {
+        writeln!(
+            out,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            row.name,
+            row.laps_cw,
+            row.laps_ccw,
+            mm(row.e_max_syst_m),
+            mm(row.e_max_syst_after_m),
+            ratio(row.e_d),
+            ratio(row.e_b),
+            match row.status {
+                Status::Ok => "ok",
+                Status::Partial => "partial",
+                Status::Failed => "failed",
+            },
+            row.note.as_deref().unwrap_or("").replace('|', "\\|")
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,59 @@
+//! JUnit XML of `umbmark check`: one test case per run and threshold, as CI
+//! systems display them.
+//!
+//! In: [`Verdict`]s. Out: XML text (quick-junit).
+
+use quick_junit::{NonSuccessKind, Report, TestCase, TestCaseStatus, TestSuite};
+
+use crate::check::Verdict;
+
+/// The JUnit XML of a check.
+pub fn render(verdicts: &[Verdict]) -> String {
+    let mut suite = TestSuite::new("umbmark check");
+    for verdict in verdicts {
+        let status = if verdict.passed {
+            TestCaseStatus::success()
+        } else {
+            let kind = if verdict.threshold == "calibrate" {
+                NonSuccessKind::Error
+            } else {
+                NonSuccessKind::Failure
+            };
+            let mut status = TestCaseStatus::non_success(kind);
+            status.set_message(verdict.message.as_str());
+            status.set_type(verdict.threshold);
+            status
+        };
+        let mut case = TestCase::new(verdict.threshold, status);
+        case.set_classname(verdict.run.as_str());
+        case.set_system_out(verdict.message.as_str());
+        suite.add_test_case(case);
+    }
+    let mut report = Report::new("umbmark");
+    report.add_test_suite(suite);
+    report.to_string().expect("JUnit reports serialise")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failures_carry_the_message() {
+        let verdict = |passed| Verdict {
+            run: "r1".into(),
+            threshold: "max_e_max_syst_m",
+            limit: 0.1,
+            value: Some(0.2),
+            passed,
+            message: "r1: E_max,syst (m) = 0.2 exceeds max_e_max_syst_m = 0.1 by 0.1".into(),
+        };
+        let xml = render(&[verdict(true), verdict(false)]);
+        assert!(
+            xml.contains(r#"tests="2""#) && xml.contains(r#"failures="1""#),
+            "{xml}"
+        );
+        assert!(xml.contains(r#"classname="r1""#), "{xml}");
+        assert!(xml.contains("exceeds max_e_max_syst_m"), "{xml}");
+    }
+}

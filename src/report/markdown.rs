@@ -1,0 +1,199 @@
+//! `report.md`: the report of one run for people — laps and their return
+//! errors, centres of gravity, alpha/beta, E_d, E_b, the error type, the
+//! corrections, before and after.
+//!
+//! In: a [`Report`]. Out: Markdown text.
+
+use std::io::{self, Write};
+
+use super::json::{Report, error_kind_label};
+use crate::umbmark::{Direction, DirectionFigures};
+
+fn mm(m: f64) -> String {
+    format!("{:.1}", m * 1e3)
+}
+
+fn deg(rad: f64) -> String {
+    format!("{:.3}", rad.to_degrees())
+}
+
+/// Writes the Markdown report of a run named `name`.
+pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
+    let u = &report.umbmark;
+    let c = &report.correction;
+    let r = &report.robot;
+    writeln!(out, "# UMBmark calibration: {name}\n")?;
+    for input in &report.input {
+        writeln!(out, "- input: `{}`", input.display())?;
+    }
+    writeln!(
+        out,
+        "- robot: wheelbase {:.2} mm, wheel diameter {:.3} mm, {} counts per revolution, square side {:.3} m{}\n",
+        r.wheelbase_m * 1e3,
+        r.wheel_diameter_m * 1e3,
+        r.ticks_per_rev,
+        r.square_side_m,
+        if r.square_side_estimated {
+            " (estimated from the odometry)"
+        } else {
+            ""
+        }
+    )?;
+
+    writeln!(out, "## Result\n")?;
+    writeln!(out, "| | before | after correction |")?;
+    writeln!(out, "|---|---:|---:|")?;
+    writeln!(
+        out,
+        "| E_max,syst (mm) | {} | {} |",
+        mm(u.e_max_syst_m),
+        mm(report.after_correction.e_max_syst_m)
+    )?;
+    writeln!(
+        out,
+        "| wheelbase (mm) | {:.2} | {:.2} |",
+        r.wheelbase_m * 1e3,
+        c.wheelbase_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "| left wheel diameter (mm) | {:.3} | {:.3} |",
+        r.wheel_diameter_m * 1e3,
+        c.left_wheel_diameter_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "| right wheel diameter (mm) | {:.3} | {:.3} |",
+        r.wheel_diameter_m * 1e3,
+        c.right_wheel_diameter_m * 1e3
+    )?;
+    writeln!(out, "| c_L, c_R | 1, 1 | {:.6}, {:.6} |\n", c.c_l, c.c_r)?;
+    writeln!(
+        out,
+        "E_d = {:.6}, E_b = {:.6}; error type {} (total rotation cw {:.3} deg, ccw {:.3} deg).\n",
+        u.e_d,
+        u.e_b,
+        error_kind_label(u.error_type),
+        u.rotations.total_rotation_cw_deg,
+        u.rotations.total_rotation_ccw_deg
+    )?;
+    writeln!(out, "| angle | from x (used) | from y (cross-check) |")?;
+    writeln!(out, "|---|---:|---:|")?;
+    writeln!(
+        out,
+        "| alpha (deg) | {:.4} | {:.4} |",
+        u.alpha_deg, u.alpha_y_deg
+    )?;
+    writeln!(
+        out,
+        "| beta (deg) | {:.4} | {:.4} |",
+        u.beta_deg, u.beta_y_deg
+    )?;
+    match u.radius_m {
+        Some(radius) => writeln!(out, "\nRadius of the curved legs R = {radius:.2} m.\n")?,
+        None => writeln!(out, "\nThe legs are straight (beta = 0).\n")?,
+    }
+    if let Some(n) = &report.nonsystematic {
+        writeln!(
+            out,
+            "Extended UMBmark: E_theta,nonsys,avrg = {} deg over {} bump runs.\n",
+            deg(n.e_theta_nonsys_avrg_rad),
+            n.runs
+        )?;
+    }
+
+    writeln!(out, "## Centres of gravity\n")?;
+    writeln!(
+        out,
+        "| direction | runs | x_cg (mm) | y_cg (mm) | r_cg (mm) | mean eps_theta (deg) | after: x_cg (mm) | y_cg (mm) | r_cg (mm) |"
+    )?;
+    writeln!(out, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+    let row = |direction: Direction, before: &DirectionFigures, after: &DirectionFigures| {
+        format!(
+            "| {direction} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            before.runs,
+            mm(before.x_cg_m),
+            mm(before.y_cg_m),
+            mm(before.r_cg_m),
+            deg(before.theta_avg_rad),
+            mm(after.x_cg_m),
+            mm(after.y_cg_m),
+            mm(after.r_cg_m)
+        )
+    };
+    writeln!(
+        out,
+        "{}",
+        row(Direction::Cw, &u.cw, &report.after_correction.cw)
+    )?;
+    writeln!(
+        out,
+        "{}\n",
+        row(Direction::Ccw, &u.ccw, &report.after_correction.ccw)
+    )?;
+
+    writeln!(out, "## Laps\n")?;
+    writeln!(
+        out,
+        "| lap | input | direction | bumps | start (s) | duration (s) | eps_x (mm) | eps_y (mm) | eps_theta (deg) | after: eps_x (mm) | eps_y (mm) | eps_theta (deg) |"
+    )?;
+    writeln!(
+        out,
+        "|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )?;
+    let t0 = report
+        .laps
+        .iter()
+        .map(|l| l.start_time_ns)
+        .min()
+        .unwrap_or(0);
+    for lap in &report.laps {
+        let after = lap.error_after.unwrap_or_default();
+        writeln!(
+            out,
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {} |",
+            lap.index,
+            lap.input
+                .file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            lap.direction,
+            if lap.bumps { "yes" } else { "" },
+            (lap.start_time_ns - t0) as f64 * 1e-9,
+            (lap.end_time_ns - lap.start_time_ns) as f64 * 1e-9,
+            mm(lap.error.x_m),
+            mm(lap.error.y_m),
+            deg(lap.error.theta_rad),
+            mm(after.x_m),
+            mm(after.y_m),
+            deg(after.theta_rad)
+        )?;
+    }
+    writeln!(out)?;
+    if !report.skipped.is_empty() {
+        writeln!(out, "## Skipped\n")?;
+        writeln!(out, "| input | start (s) | end (s) | reason |")?;
+        writeln!(out, "|---|---:|---:|---|")?;
+        for s in &report.skipped {
+            writeln!(
+                out,
+                "| {} | {:.2} | {:.2} | {} |",
+                s.input.display(),
+                (s.stretch.start_time_ns - t0) as f64 * 1e-9,
+                (s.stretch.end_time_ns - t0) as f64 * 1e-9,
+                s.stretch.reason
+            )?;
+        }
+        writeln!(out)?;
+    }
+    if !report.warnings.is_empty() {
+        writeln!(out, "## Warnings\n")?;
+        for warning in &report.warnings {
+            writeln!(out, "- {warning}")?;
+        }
+        writeln!(out)?;
+    }
+    writeln!(
+        out,
+        "Times are seconds from the first lap's start; errors are `absolute - calculated` in each lap's start frame (x along the first leg, y to the left)."
+    )
+}

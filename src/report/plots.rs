@@ -1,0 +1,253 @@
+//! SVG figures of a run, drawn with plotters' SVG backend (text as SVG
+//! `<text>`, so no font files are needed to make them):
+//! `return-errors.svg`, the return positions of the cw and ccw runs before
+//! and after correction with their centres of gravity (Borenstein & Feng's
+//! Fig. 5.10), and `paths.svg`, the true, raw and corrected paths.
+//!
+//! In: a [`Report`] and the laps' paths. Out: SVG text.
+
+use plotters::{coord::types::RangedCoordf64, prelude::*};
+
+use super::json::Report;
+use crate::umbmark::Direction;
+
+const CW: RGBColor = RGBColor(230, 120, 20);
+const CCW: RGBColor = RGBColor(20, 140, 200);
+const TRUTH: RGBColor = RGBColor(40, 170, 70);
+const RAW: RGBColor = RGBColor(220, 50, 40);
+const CORRECTED: RGBColor = RGBColor(50, 100, 230);
+
+type PlotResult<T> = Result<T, String>;
+
+fn err(e: impl std::fmt::Display) -> String {
+    format!("cannot draw the figure: {e}")
+}
+
+/// A square range holding every point, with a margin, for an equal-aspect plot.
+fn square_range(
+    points: impl Iterator<Item = (f64, f64)>,
+    min_half: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 0.0, 0.0, 0.0);
+    }
+    let half = (0.5 * (x1 - x0).max(y1 - y0) * 1.15).max(min_half);
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    ((cx - half)..(cx + half), (cy - half)..(cy + half))
+}
+
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The frame every figure shares: a white chart with a caption, a light
+/// grid, axis descriptions and a legend; `draw` adds the series.
+fn figure(
+    title: &str,
+    (x_range, y_range): (std::ops::Range<f64>, std::ops::Range<f64>),
+    (x_desc, y_desc): (&str, &str),
+    legend: SeriesLabelPosition,
+    draw: impl FnOnce(&mut Chart<'_, '_>) -> PlotResult<()>,
+) -> PlotResult<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (780, 800)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x_range, y_range)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        draw(&mut chart)?;
+        chart
+            .configure_series_labels()
+            .position(legend)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}
+
+/// The return positions of every bump-free lap before and after correction,
+/// in mm, with the centres of gravity.
+pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
+    let laps: Vec<_> = report.laps.iter().filter(|l| !l.bumps).collect();
+    let mm = |e: &crate::umbmark::ReturnError| (e.x_m * 1e3, e.y_m * 1e3);
+    let positions = |d: Direction, after: bool| -> Vec<(f64, f64)> {
+        laps.iter()
+            .filter(|l| l.direction == d)
+            .filter_map(|l| {
+                if after {
+                    l.error_after.as_ref().map(mm)
+                } else {
+                    Some(mm(&l.error))
+                }
+            })
+            .collect()
+    };
+    let (u, a) = (&report.umbmark, &report.after_correction);
+    let centre = |f: &crate::umbmark::DirectionFigures| (f.x_cg_m * 1e3, f.y_cg_m * 1e3);
+    let series = [
+        ("cw, before", positions(Direction::Cw, false), CW, true),
+        ("ccw, before", positions(Direction::Ccw, false), CCW, true),
+        (
+            "cw, after correction",
+            positions(Direction::Cw, true),
+            CW,
+            false,
+        ),
+        (
+            "ccw, after correction",
+            positions(Direction::Ccw, true),
+            CCW,
+            false,
+        ),
+    ];
+    let centres = [
+        (
+            centre(&u.cw),
+            CW,
+            format!("cw c.g. before: r = {:.1} mm", u.cw.r_cg_m * 1e3),
+        ),
+        (
+            centre(&u.ccw),
+            CCW,
+            format!("ccw c.g. before: r = {:.1} mm", u.ccw.r_cg_m * 1e3),
+        ),
+        (
+            centre(&a.cw),
+            CW,
+            format!("cw c.g. after: r = {:.1} mm", a.cw.r_cg_m * 1e3),
+        ),
+        (
+            centre(&a.ccw),
+            CCW,
+            format!("ccw c.g. after: r = {:.1} mm", a.ccw.r_cg_m * 1e3),
+        ),
+    ];
+    let extent = series
+        .iter()
+        .flat_map(|s| s.1.iter().copied())
+        .chain(centres.iter().map(|c| c.0))
+        .chain([(0.0, 0.0)]);
+    figure(
+        title,
+        square_range(extent, 10.0),
+        ("eps_x (mm), along the first leg", "eps_y (mm), to the left"),
+        SeriesLabelPosition::UpperLeft,
+        |chart| {
+            chart
+                .draw_series(std::iter::once(Cross::new(
+                    (0.0, 0.0),
+                    6,
+                    BLACK.stroke_width(1),
+                )))
+                .map_err(err)?;
+            for (label, points, color, filled) in &series {
+                let style = if *filled {
+                    color.filled()
+                } else {
+                    color.stroke_width(2)
+                };
+                chart
+                    .draw_series(points.iter().map(|&p| Circle::new(p, 5, style)))
+                    .map_err(err)?
+                    .label(format!("{label} ({} runs)", points.len()))
+                    .legend(move |(x, y)| Circle::new((x, y), 5, style));
+            }
+            for (centre, color, label) in centres {
+                chart
+                    .draw_series(std::iter::once(Cross::new(
+                        centre,
+                        10,
+                        color.stroke_width(3),
+                    )))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| Cross::new((x, y), 6, color.stroke_width(3)));
+            }
+            Ok(())
+        },
+    )
+}
+
+/// One lap's paths in its start frame (x along the first leg), m.
+#[derive(Debug, Clone, Default)]
+pub struct LapPaths {
+    /// The ground truth.
+    pub truth: Vec<(f64, f64)>,
+    /// Dead reckoning with the nominal parameters, from the true start.
+    pub raw: Vec<(f64, f64)>,
+    /// Dead reckoning with the corrected parameters, from the true start.
+    pub corrected: Vec<(f64, f64)>,
+}
+
+/// Most points drawn per path.
+const MAX_POINTS: usize = 1500;
+
+fn thin(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let step = points.len().div_ceil(MAX_POINTS).max(1);
+    let mut out: Vec<_> = points.iter().step_by(step).copied().collect();
+    if let Some(&last) = points.last()
+        && out.last() != Some(&last)
+    {
+        out.push(last);
+    }
+    out
+}
+
+/// The true, raw and corrected paths of the laps, each in its start frame.
+pub fn paths_svg(laps: &[LapPaths], title: &str) -> PlotResult<String> {
+    let extent = laps
+        .iter()
+        .flat_map(|l| l.truth.iter().chain(&l.raw).chain(&l.corrected))
+        .copied();
+    figure(
+        title,
+        square_range(extent, 0.5),
+        (
+            "x (m), lap-start frame: along the first leg",
+            "y (m), lap-start frame: to the left",
+        ),
+        SeriesLabelPosition::LowerRight,
+        |chart| {
+            for (i, lap) in laps.iter().enumerate() {
+                for (points, color, label) in [
+                    (&lap.raw, RAW, "odometry, nominal parameters"),
+                    (&lap.corrected, CORRECTED, "odometry, corrected parameters"),
+                    (&lap.truth, TRUTH, "ground truth"),
+                ] {
+                    let drawn = chart
+                        .draw_series(LineSeries::new(thin(points), color.stroke_width(1)))
+                        .map_err(err)?;
+                    if i == 0 {
+                        drawn.label(label).legend(move |(x, y)| {
+                            PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2))
+                        });
+                    }
+                }
+            }
+            Ok(())
+        },
+    )
+}
