@@ -20,6 +20,10 @@ pub const ROBOT_KEYS: &[&str] = &[
     "ticks_per_rev",
     "square_side_m",
     "counter_bits",
+    "left_joint",
+    "right_joint",
+    "ground_truth_parent_frame",
+    "ground_truth_child_frame",
 ];
 
 /// Where a parameter was read.
@@ -100,6 +104,33 @@ pub struct RobotParams {
     /// Width of the hardware counters in bits, when they wrap.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub counter_bits: Option<u32>,
+    /// ROS 2 inputs: names of the wheel joints and the TF ground truth's frames.
+    #[serde(skip_serializing_if = "Ros2Params::is_empty", default)]
+    pub ros2: Ros2Params,
+}
+
+/// Parameters only ROS 2 inputs use.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Ros2Params {
+    /// Name of the left wheel joint in `JointState` messages.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub left_joint: Option<String>,
+    /// Name of the right wheel joint in `JointState` messages.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub right_joint: Option<String>,
+    /// Parent frame of a TF ground truth (default `world`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ground_truth_parent_frame: Option<String>,
+    /// Child frame of a TF ground truth (default `base_link`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ground_truth_child_frame: Option<String>,
+}
+
+impl Ros2Params {
+    /// Whether nothing is set.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 /// Parameter values as read, each with its source, before validation.
@@ -150,19 +181,46 @@ impl RawParams {
                 toml::Value::String(s) => s,
                 other => other.to_string(),
             };
+            if key.ends_with("_joint") || key.ends_with("_frame") {
+                if text.trim().is_empty() {
+                    return Err(ConfigError::Toml {
+                        path,
+                        reason: format!("{key} is empty"),
+                    });
+                }
+            }
             self.values.insert(key, (text, source.clone()));
         }
         Ok(())
     }
 
-    /// Validates the values into [`RobotParams`].
-    pub fn resolve(&self) -> Result<RobotParams> {
+    /// Validates the values into [`RobotParams`]. `ticks_per_rev` is the
+    /// given one, or, where the encoders report wheel angles rather than
+    /// counts (`JointState`), `angle_counts_per_rev`.
+    pub fn resolve(&self, angle_counts_per_rev: Option<f64>) -> Result<RobotParams> {
+        let text = |key: &str| {
+            self.values
+                .get(key)
+                .map(|(value, _)| value.trim().to_string())
+        };
         Ok(RobotParams {
             wheelbase_m: self.positive("wheelbase_m")?,
             wheel_diameter_m: self.positive("wheel_diameter_m")?,
-            ticks_per_rev: self.positive("ticks_per_rev")?,
+            ticks_per_rev: match angle_counts_per_rev {
+                Some(counts) => counts,
+                None => self.positive("ticks_per_rev")?,
+            },
             square_side_m: self.optional_positive("square_side_m")?,
-            counter_bits: self.counter_bits()?,
+            counter_bits: match angle_counts_per_rev {
+                Some(_) => None,
+                None => self.counter_bits()?,
+            },
+            ros2: Ros2Params {
+                left_joint: text("left_joint"),
+                right_joint: text("right_joint"),
+                ground_truth_parent_frame: text("ground_truth_parent_frame"),
+                ground_truth_child_frame: text("ground_truth_child_frame"),
+            },
         })
     }
 
@@ -223,6 +281,25 @@ impl RawParams {
 }
 
 impl RobotParams {
+    /// What reading needs of these parameters (ROS 2 joints and frames).
+    pub fn decode_options(&self) -> crate::read::DecodeOptions {
+        let defaults = crate::read::DecodeOptions::default();
+        crate::read::DecodeOptions {
+            left_joint: self.ros2.left_joint.clone(),
+            right_joint: self.ros2.right_joint.clone(),
+            tf_parent_frame: self
+                .ros2
+                .ground_truth_parent_frame
+                .clone()
+                .unwrap_or(defaults.tf_parent_frame),
+            tf_child_frame: self
+                .ros2
+                .ground_truth_child_frame
+                .clone()
+                .unwrap_or(defaults.tf_child_frame),
+        }
+    }
+
     /// The key/value strings of a `umbmark.robot` metadata record.
     pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let mut values = BTreeMap::from([
@@ -270,7 +347,7 @@ mod tests {
             "wheelbase_m = 0.336\ncounter_bits = \"16\"\n",
         )
         .unwrap();
-        let params = raw.resolve().unwrap();
+        let params = raw.resolve(None).unwrap();
         assert_eq!(params.wheelbase_m, 0.336);
         assert_eq!(params.wheel_diameter_m, 0.15);
         assert_eq!(params.counter_bits, Some(16));
@@ -281,10 +358,10 @@ mod tests {
     fn round_trips_through_metadata() {
         let mut raw = RawParams::default();
         raw.add_metadata("run.mcap".into(), &metadata(GOOD));
-        let params = raw.resolve().unwrap();
+        let params = raw.resolve(None).unwrap();
         let mut again = RawParams::default();
         again.add_metadata("copy.mcap".into(), &params.to_metadata());
-        assert_eq!(again.resolve().unwrap(), params);
+        assert_eq!(again.resolve(None).unwrap(), params);
     }
 
     #[test]
@@ -294,7 +371,7 @@ mod tests {
             "run.mcap".into(),
             &metadata(&[("wheelbase_m", "0.34m"), ("wheel_diameter_m", "0.15")]),
         );
-        let message = raw.resolve().unwrap_err().to_string();
+        let message = raw.resolve(None).unwrap_err().to_string();
         assert!(message.contains("wheelbase_m"), "{message}");
         assert!(
             message.contains("metadata record umbmark.robot of run.mcap"),
@@ -306,7 +383,7 @@ mod tests {
         raw.add_metadata("run.mcap".into(), &metadata(GOOD));
         raw.add_toml("robot.toml".into(), "wheel_diameter_m = -0.15")
             .unwrap();
-        let message = raw.resolve().unwrap_err().to_string();
+        let message = raw.resolve(None).unwrap_err().to_string();
         assert!(message.contains("wheel_diameter_m"), "{message}");
         assert!(message.contains("TOML file robot.toml"), "{message}");
         assert!(message.contains("positive"), "{message}");
@@ -316,7 +393,7 @@ mod tests {
     fn a_missing_key_says_where_it_was_looked_for() {
         let mut raw = RawParams::default();
         raw.add_metadata("run.mcap".into(), &metadata(&GOOD[..2]));
-        let message = raw.resolve().unwrap_err().to_string();
+        let message = raw.resolve(None).unwrap_err().to_string();
         assert!(
             message.contains("missing robot parameter ticks_per_rev"),
             "{message}"
@@ -342,7 +419,7 @@ mod tests {
             let mut values = metadata(GOOD);
             values.insert("counter_bits".into(), bad.into());
             raw.add_metadata("run.mcap".into(), &values);
-            assert!(raw.resolve().is_err(), "counter_bits = {bad}");
+            assert!(raw.resolve(None).is_err(), "counter_bits = {bad}");
         }
     }
 }

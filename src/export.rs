@@ -23,7 +23,7 @@ use crate::{
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
     pipeline::{Calibration, InputResult, PipelineError, Result, lap_path},
-    read::{self, ChannelKind, SelectedChannel},
+    read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
     samples::{PoseSample, Sample},
     umbmark::Correction,
@@ -34,6 +34,10 @@ use crate::{
 pub const RAW_ODOMETRY_TOPIC: &str = "/umbmark/odometry/raw";
 /// Topic of the odometry with the corrected parameters.
 pub const CORRECTED_ODOMETRY_TOPIC: &str = "/umbmark/odometry/corrected";
+/// Topic of the nominal odometry as `nav_msgs/msg/Odometry`, for ROS 2 inputs.
+pub const RAW_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom_raw";
+/// Topic of the corrected odometry as `nav_msgs/msg/Odometry`, for ROS 2 inputs.
+pub const CORRECTED_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom";
 /// Topic of the laps scene.
 pub const LAPS_TOPIC: &str = "/umbmark/laps";
 /// Topic of the calibration message.
@@ -84,7 +88,6 @@ struct OdometryStreams {
     min_period_ns: i64,
     last_written_ns: Option<i64>,
     last_time_ns: i64,
-    frame_id: String,
 }
 
 impl OdometryStreams {
@@ -93,7 +96,6 @@ impl OdometryStreams {
         start: Pose2,
         anchors: Vec<(i64, Pose2)>,
         keep: Vec<i64>,
-        frame_id: String,
         options: ExportOptions,
     ) -> Self {
         Self {
@@ -105,12 +107,12 @@ impl OdometryStreams {
             min_period_ns: (1e9 / options.odometry_hz).round() as i64,
             last_written_ns: None,
             last_time_ns: i64::MIN,
-            frame_id,
         }
     }
 
-    /// Integrates one encoder sample; returns the poses to write, if any.
-    fn push(&mut self, sample: &crate::samples::EncoderSample) -> Option<[PoseInFrame; 2]> {
+    /// Integrates one encoder sample; returns the raw and corrected poses to
+    /// write, if any.
+    fn push(&mut self, sample: &crate::samples::EncoderSample) -> Option<[PoseSample; 2]> {
         if sample.time_ns <= self.last_time_ns {
             return None; // out of order or repeated: not integrated (as in calibrate)
         }
@@ -144,14 +146,9 @@ impl OdometryStreams {
             return None;
         }
         self.last_written_ns = Some(sample.time_ns);
-        let pose = |reckoner: &DeadReckoner| {
-            write::pose_in_frame(
-                &PoseSample {
-                    time_ns: sample.time_ns,
-                    pose_in_world: reckoner.pose(),
-                },
-                &self.frame_id,
-            )
+        let pose = |reckoner: &DeadReckoner| PoseSample {
+            time_ns: sample.time_ns,
+            pose_in_world: reckoner.pose(),
         };
         Some([pose(&self.raw), pose(&self.corrected)])
     }
@@ -167,22 +164,44 @@ struct Additions {
     attachment: Option<(String, Vec<u8>)>,
 }
 
+/// Where the copy's odometry comes from.
+struct OdometrySource<'a> {
+    encoders: &'a SelectedChannel,
+    decode: DecodeOptions,
+    frame_id: String,
+    streams: OdometryStreams,
+}
+
 /// Copies `input` to `destination` with the odometry channels and `additions`.
 fn copy_with_odometry(
     input: &Path,
-    summary: &read::RecordingSummary,
-    encoders: &SelectedChannel,
     inputs: &[PathBuf],
     destination: &Path,
-    mut odometry: OdometryStreams,
+    source: OdometrySource<'_>,
     additions: Additions,
 ) -> Result<PathBuf> {
-    let max_schema = summary.schema_ids.last().copied().unwrap_or(0);
-    let max_channel = summary.channels.iter().map(|c| c.id).max().unwrap_or(0);
-    let mut out = McapCopy::create(destination, inputs, max_schema, max_channel)?;
+    let OdometrySource {
+        encoders,
+        decode,
+        frame_id,
+        mut streams,
+    } = source;
+    let mut out = McapCopy::create(destination, inputs)?;
     let pose_schema = NewSchema::foxglove::<PoseInFrame>();
-    let raw_channel = out.add_channel(RAW_ODOMETRY_TOPIC, &pose_schema, "protobuf")?;
-    let corrected_channel = out.add_channel(CORRECTED_ODOMETRY_TOPIC, &pose_schema, "protobuf")?;
+    let pose_channels = [
+        out.add_channel(RAW_ODOMETRY_TOPIC, &pose_schema, "protobuf")?,
+        out.add_channel(CORRECTED_ODOMETRY_TOPIC, &pose_schema, "protobuf")?,
+    ];
+    // ROS 2 tools see the odometry on standard topics too.
+    let ros2_channels = if encoders.kind.is_ros2() {
+        let schema = NewSchema::ros2_odometry();
+        Some([
+            out.add_channel(RAW_ROS2_ODOMETRY_TOPIC, &schema, "cdr")?,
+            out.add_channel(CORRECTED_ROS2_ODOMETRY_TOPIC, &schema, "cdr")?,
+        ])
+    } else {
+        None
+    };
     let mut extra_channels = Vec::new();
     for (topic, schema) in &additions.channels {
         extra_channels.push(out.add_channel(topic, schema, "protobuf")?);
@@ -192,36 +211,63 @@ fn copy_with_odometry(
         messages.sort_by_key(|m| m.log_time_ns);
         messages.into()
     };
+    let mut decoder = SampleDecoder::new(input, decode);
     let mut last_log_time = 0;
-    let encoder_ids = &encoders.ids;
+    let mut current_file = None;
+    let mut encoder_channels = std::collections::BTreeSet::new();
     let mut buffer = Vec::new();
-    let cut = read::for_each_record(input, |record| -> Result<()> {
-        if let Record::Message { header, data } = &record {
-            while pending
-                .front()
-                .is_some_and(|m| m.log_time_ns <= header.log_time)
-            {
-                let m = pending.pop_front().expect("checked");
-                out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
+    let cut = read::for_each_record(input, |file, record| -> Result<()> {
+        if current_file != Some(file) {
+            current_file = Some(file);
+            out.start_file();
+            encoder_channels.clear();
+        }
+        match &record {
+            Record::Channel(channel) if channel.topic == encoders.topic => {
+                encoder_channels.insert(channel.id);
             }
-            last_log_time = last_log_time.max(header.log_time);
-            out.copy(&record)?;
-            if encoder_ids.contains(&header.channel_id) {
-                let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
-                if let Ok(Sample::Encoder(sample)) =
-                    read::decode_sample(ChannelKind::WheelEncoders, data, log_time_ns)
-                    && let Some([raw, corrected]) = odometry.push(&sample)
+            Record::Message { header, .. } => {
+                while pending
+                    .front()
+                    .is_some_and(|m| m.log_time_ns <= header.log_time)
                 {
-                    for (channel, pose) in [(raw_channel, raw), (corrected_channel, corrected)] {
-                        buffer.clear();
-                        pose.encode(&mut buffer).expect("a Vec grows as needed");
-                        out.write(channel, header.log_time, &buffer)?;
-                    }
+                    let m = pending.pop_front().expect("checked");
+                    out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
                 }
+                last_log_time = last_log_time.max(header.log_time);
             }
-            return Ok(());
+            _ => {}
         }
         out.copy(&record)?;
+        let Record::Message { header, data } = &record else {
+            return Ok(());
+        };
+        if !encoder_channels.contains(&header.channel_id) {
+            return Ok(());
+        }
+        let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
+        let Some(Sample::Encoder(sample)) = decoder.sample(encoders, data, log_time_ns) else {
+            return Ok(());
+        };
+        let Some(poses) = streams.push(&sample) else {
+            return Ok(());
+        };
+        for (channel, pose) in pose_channels.iter().zip(&poses) {
+            buffer.clear();
+            write::pose_in_frame(pose, &frame_id)
+                .encode(&mut buffer)
+                .expect("a Vec grows as needed");
+            out.write(*channel, header.log_time, &buffer)?;
+        }
+        if let Some(channels) = &ros2_channels {
+            for (channel, pose) in channels.iter().zip(&poses) {
+                out.write(
+                    *channel,
+                    header.log_time,
+                    &write::ros2_odometry(pose, &frame_id),
+                )?;
+            }
+        }
         Ok(())
     })?;
     if let Some(cut) = cut {
@@ -276,14 +322,13 @@ pub fn write_calibrated(
     let start = laps
         .first()
         .map_or(Pose2::identity(), |(_, l)| l.start_in_world);
-    let odometry = OdometryStreams::new(
+    let streams = OdometryStreams::new(
         [nominal, corrected],
         start,
         laps.iter()
             .map(|(_, l)| (l.window.start_time_ns, l.start_in_world))
             .collect(),
         laps.iter().map(|(_, l)| l.window.end_time_ns).collect(),
-        frame_id.clone(),
         options,
     );
 
@@ -325,11 +370,14 @@ pub fn write_calibrated(
     });
     copy_with_odometry(
         &input.input.path,
-        &input.summary,
-        &input.selection.encoders,
         all_inputs,
         destination,
-        odometry,
+        OdometrySource {
+            encoders: &input.selection.encoders,
+            decode: calibration.robot.decode_options(),
+            frame_id,
+            streams,
+        },
         Additions {
             channels: vec![
                 (LAPS_TOPIC, NewSchema::foxglove::<SceneUpdate>()),
@@ -367,36 +415,39 @@ pub fn write_corrected(
         read::Role::WheelEncoder,
         select.encoders_topic.as_deref(),
     )?;
-    let (start, frame_id) = match read::select_role(
-        &summary,
-        read::Role::GroundTruth,
-        select.ground_truth_topic.as_deref(),
-    ) {
-        Ok(truth) => first_pose(input, &encoders, truth)?,
+    let decode = robot.decode_options();
+    let (start, frame_id) = match read::select_channels(&summary, select) {
+        Ok(selection) => first_pose(input, &selection, &decode)?,
         Err(_) => (Pose2::identity(), "odom".to_string()),
     };
-    let nominal = OdometryParams::nominal(robot);
+    let mut robot = robot.clone();
+    if encoders.kind == read::ChannelKind::JointState {
+        robot.ticks_per_rev = read::JOINT_TICKS_PER_REV;
+        robot.counter_bits = None;
+    }
+    let nominal = OdometryParams::nominal(&robot);
     let corrected = OdometryParams::corrected(
-        robot,
+        &robot,
         correction.c_l,
         correction.c_r,
         correction.wheelbase_m,
     );
-    let odometry = OdometryStreams::new(
-        [nominal, corrected],
-        start,
-        Vec::new(),
-        Vec::new(),
-        frame_id,
-        options,
-    );
     copy_with_odometry(
         input,
-        &summary,
-        &encoders,
         all_inputs,
         destination,
-        odometry,
+        OdometrySource {
+            encoders: &encoders,
+            decode,
+            frame_id,
+            streams: OdometryStreams::new(
+                [nominal, corrected],
+                start,
+                Vec::new(),
+                Vec::new(),
+                options,
+            ),
+        },
         Additions {
             channels: Vec::new(),
             messages: Vec::new(),
@@ -409,15 +460,11 @@ pub fn write_corrected(
 /// The first ground-truth pose of a recording and its frame.
 fn first_pose(
     input: &Path,
-    encoders: &SelectedChannel,
-    truth: SelectedChannel,
+    selection: &read::Selection,
+    decode: &DecodeOptions,
 ) -> Result<(Pose2, String)> {
-    let selection = read::Selection {
-        encoders: encoders.clone(),
-        ground_truth: truth,
-    };
     let mut first = None;
-    let stats = read::read_samples(input, &selection, |sample| {
+    let stats = read::read_samples(input, selection, decode, |sample| {
         if let (None, Sample::Pose(pose)) = (&first, sample) {
             first = Some(pose.pose_in_world);
         }

@@ -507,6 +507,7 @@ mod tests {
             ticks_per_rev: 2000.0,
             square_side_m: Some(SIDE_M),
             counter_bits: None,
+            ros2: Default::default(),
         })
     }
 

@@ -253,13 +253,7 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
         .with_context(|| format!("cannot read {}", args.calibration.display()))?;
     let report: Report = serde_json::from_str(&text)
         .with_context(|| format!("{} is not an umbmark report", args.calibration.display()))?;
-    let robot = umbmark::config::RobotParams {
-        wheelbase_m: report.robot.wheelbase_m,
-        wheel_diameter_m: report.robot.wheel_diameter_m,
-        ticks_per_rev: report.robot.ticks_per_rev,
-        square_side_m: Some(report.robot.square_side_m),
-        counter_bits: report.robot.counter_bits,
-    };
+    let robot = report.robot.params();
     let select = SelectOptions::from(&args.topics);
     let mut all_inputs = args.inputs.clone();
     all_inputs.push(args.calibration.clone());

@@ -34,6 +34,31 @@ pub fn planar_from_3d(x_m: f64, y_m: f64, orientation: &UnitQuaternion<f64>) -> 
     pose2(x_m, y_m, yaw)
 }
 
+/// Quaternions shorter than this are rejected rather than normalised.
+const MIN_QUATERNION_NORM: f64 = 1e-6;
+
+/// The planar pose of a 3D position and orientation quaternion
+/// `[x, y, z, w]` from a recording: non-finite values are refused, the
+/// quaternion is normalised, a (near) zero one rejected.
+pub fn planar_pose(position: [f64; 2], [qx, qy, qz, qw]: [f64; 4]) -> Result<Pose2, String> {
+    let values = [position[0], position[1], qx, qy, qz, qw];
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err(format!("the pose holds a non-finite value: {values:?}"));
+    }
+    let quaternion = nalgebra::Quaternion::new(qw, qx, qy, qz);
+    if quaternion.norm() < MIN_QUATERNION_NORM {
+        return Err(format!(
+            "the orientation quaternion is (near) zero: {:?}",
+            [qx, qy, qz, qw]
+        ));
+    }
+    Ok(planar_from_3d(
+        position[0],
+        position[1],
+        &UnitQuaternion::from_quaternion(quaternion),
+    ))
+}
+
 /// The unit quaternion (x, y, z, w) of a rotation by `yaw_rad` about z.
 pub fn quaternion_from_yaw(yaw_rad: f64) -> [f64; 4] {
     let half = 0.5 * yaw_rad;

@@ -161,6 +161,7 @@ mod tests {
             ticks_per_rev: 1000.0,
             square_side_m: Some(4.0),
             counter_bits: None,
+            ros2: Default::default(),
         }
     }
 

@@ -18,7 +18,7 @@ use crate::{
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{DeadReckoner, OdometryParams, integrate},
-    read::{self, SampleStats, SelectOptions, Selection},
+    read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{PoseSample, Sample},
     umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
 };
@@ -218,9 +218,10 @@ impl Calibration {
     }
 }
 
-/// Reads the parameters of one recording.
+/// Reads the parameters of one recording whose encoders are `encoders`.
 pub fn robot_params(
     summary: &read::RecordingSummary,
+    encoders: ChannelKind,
     robot_file: Option<&Path>,
 ) -> Result<RobotParams> {
     let mut raw = RawParams::default();
@@ -234,7 +235,8 @@ pub fn robot_params(
         })?;
         raw.add_toml(path.to_path_buf(), &text)?;
     }
-    Ok(raw.resolve()?)
+    let angles = (encoders == ChannelKind::JointState).then_some(read::JOINT_TICKS_PER_REV);
+    Ok(raw.resolve(angles)?)
 }
 
 /// Whether a recording's `umbmark.test` record says it is a bump run.
@@ -330,7 +332,11 @@ pub fn return_error(
 pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputResult> {
     let summary = read::summarize(&input.path)?;
     let selection = read::select_channels(&summary, &options.select)?;
-    let robot = robot_params(&summary, options.robot_file.as_deref())?;
+    let robot = robot_params(
+        &summary,
+        selection.encoders.kind,
+        options.robot_file.as_deref(),
+    )?;
     let bumps = input.bumps || is_bump_recording(&summary);
     let nominal = OdometryParams::nominal(&robot);
 
@@ -352,7 +358,8 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
         }
     };
     let mut last_encoder_ns = i64::MIN;
-    let stats = read::read_samples(&input.path, &selection, |sample| match sample {
+    let decode = robot.decode_options();
+    let stats = read::read_samples(&input.path, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => truth.push(pose),
         Sample::Encoder(encoder) => {
             if encoder.time_ns <= last_encoder_ns {

@@ -657,6 +657,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
             ticks_per_rev: config.ticks_per_rev,
             square_side_m: Some(config.square_side_m),
             counter_bits: config.counter_bits,
+            ros2: Default::default(),
         },
         truth,
         encoders,

@@ -201,6 +201,37 @@ pub fn pose_in_frame(sample: &PoseSample, frame_id: &str) -> foxglove::messages:
     }
 }
 
+/// A pose as a CDR-encoded `nav_msgs/msg/Odometry` (pose only, zero
+/// covariance and twist), child frame `base_link`.
+pub fn ros2_odometry(sample: &PoseSample, frame_id: &str) -> Vec<u8> {
+    use crate::read::ros2;
+    let [x, y, z, w] = quaternion_from_yaw(heading_rad(&sample.pose_in_world));
+    let message = ros2::Odometry {
+        header: ros2::Header {
+            stamp: ros2::Time::from_ns(sample.time_ns),
+            frame_id: frame_id.to_string(),
+        },
+        child_frame_id: "base_link".to_string(),
+        pose: ros2::PoseWithCovariance {
+            pose: ros2::Pose {
+                position: ros2::Vector3 {
+                    x: sample.pose_in_world.translation.x,
+                    y: sample.pose_in_world.translation.y,
+                    z: 0.0,
+                },
+                orientation: ros2::Quaternion { x, y, z, w },
+            },
+            covariance: [[0.0; 6]; 6],
+        },
+        twist: ros2::TwistWithCovariance {
+            twist: ros2::Twist::default(),
+            covariance: [[0.0; 6]; 6],
+        },
+    };
+    cdr::serialize::<_, _, cdr::CdrLe>(&message, cdr::Infinite)
+        .expect("CDR serialises plain structs")
+}
+
 /// An encoder sample as a `umbmark.WheelEncoders`.
 pub fn wheel_encoders(sample: &EncoderSample) -> proto::WheelEncoders {
     proto::WheelEncoders {
@@ -354,6 +385,15 @@ impl NewSchema {
         }
     }
 
+    /// The `ros2msg` schema of `nav_msgs/msg/Odometry`.
+    pub fn ros2_odometry() -> Self {
+        Self {
+            name: "nav_msgs/msg/Odometry".to_string(),
+            encoding: "ros2msg".to_string(),
+            data: crate::read::ros2::ODOMETRY_DEFINITION.as_bytes().to_vec(),
+        }
+    }
+
     /// The schema of `umbmark.Calibration`.
     pub fn calibration() -> Self {
         Self {
@@ -365,26 +405,21 @@ impl NewSchema {
 }
 
 /// A copy of a recording with channels, messages, metadata and attachments
-/// added: every input record goes through [`McapCopy::copy`] unchanged
-/// (channel and schema ids kept), new ones through the other methods.
+/// added: every input record goes through [`McapCopy::copy`] unchanged in
+/// content (schema and channel ids renumbered, so that the files of a
+/// rosbag2 folder become one), new ones through the other methods.
 pub struct McapCopy {
     file: AtomicFile,
     writer: mcap::Writer<BufWriter<fs::File>>,
-    next_schema_id: u16,
-    next_channel_id: u16,
+    /// Input id -> output id, for the file being copied.
+    schema_ids: BTreeMap<u16, u16>,
+    channel_ids: BTreeMap<u16, u16>,
     sequences: BTreeMap<u16, u32>,
 }
 
 impl McapCopy {
-    /// Starts a copy at `destination`, refusing a path equal to one of
-    /// `inputs`. New schema and channel ids start above `max_schema_id` and
-    /// `max_channel_id`, the largest ids the input uses.
-    pub fn create(
-        destination: &Path,
-        inputs: &[PathBuf],
-        max_schema_id: u16,
-        max_channel_id: u16,
-    ) -> Result<Self> {
+    /// Starts a copy at `destination`, refusing a path equal to one of `inputs`.
+    pub fn create(destination: &Path, inputs: &[PathBuf]) -> Result<Self> {
         refuse_input(destination, inputs)?;
         let mut file = AtomicFile::create(destination)?;
         let handle = file.file().try_clone().map_err(|source| WriteError::Io {
@@ -400,8 +435,8 @@ impl McapCopy {
         Ok(Self {
             file,
             writer,
-            next_schema_id: max_schema_id.saturating_add(1),
-            next_channel_id: max_channel_id.saturating_add(1),
+            schema_ids: BTreeMap::new(),
+            channel_ids: BTreeMap::new(),
             sequences: BTreeMap::new(),
         })
     }
@@ -413,6 +448,12 @@ impl McapCopy {
         }
     }
 
+    /// Begins copying the next input file: its ids are its own.
+    pub fn start_file(&mut self) {
+        self.schema_ids.clear();
+        self.channel_ids.clear();
+    }
+
     /// Copies one input record. Records that only index or summarise the
     /// input (chunk and message indexes, statistics, summary offsets, the
     /// header and footer) are not copied: the writer makes its own.
@@ -421,19 +462,40 @@ impl McapCopy {
         let result = match record {
             Record::Schema { header, data } => self
                 .writer
-                .add_schema_with_id(header.id, &header.name, &header.encoding, data)
-                .map(drop),
-            Record::Channel(channel) => self
-                .writer
-                .add_channel_with_id(
-                    channel.id,
-                    channel.schema_id,
-                    &channel.topic,
-                    &channel.message_encoding,
-                    &channel.metadata,
-                )
-                .map(drop),
-            Record::Message { header, data } => self.writer.write_to_known_channel(header, data),
+                .add_schema(&header.name, &header.encoding, data)
+                .map(|id| {
+                    self.schema_ids.insert(header.id, id);
+                }),
+            Record::Channel(channel) => {
+                let schema_id = self
+                    .schema_ids
+                    .get(&channel.schema_id)
+                    .copied()
+                    .unwrap_or(0);
+                self.writer
+                    .add_channel(
+                        schema_id,
+                        &channel.topic,
+                        &channel.message_encoding,
+                        &channel.metadata,
+                    )
+                    .map(|id| {
+                        self.channel_ids.insert(channel.id, id);
+                    })
+            }
+            Record::Message { header, data } => match self.channel_ids.get(&header.channel_id) {
+                Some(&channel_id) => self.writer.write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id,
+                        ..*header
+                    },
+                    data,
+                ),
+                None => Err(mcap::McapError::UnknownChannel(
+                    header.sequence,
+                    header.channel_id,
+                )),
+            },
             Record::Attachment { header, data, .. } => self.writer.attach(&mcap::Attachment {
                 log_time: header.log_time,
                 create_time: header.create_time,
@@ -457,22 +519,12 @@ impl McapCopy {
         schema: &NewSchema,
         message_encoding: &str,
     ) -> Result<u16> {
-        let schema_id = self.next_schema_id;
-        let channel_id = self.next_channel_id;
-        self.next_schema_id += 1;
-        self.next_channel_id += 1;
         let schema_id = self
             .writer
-            .add_schema_with_id(schema_id, &schema.name, &schema.encoding, &schema.data)
+            .add_schema(&schema.name, &schema.encoding, &schema.data)
             .map_err(|e| self.mcap_error(e))?;
         self.writer
-            .add_channel_with_id(
-                channel_id,
-                schema_id,
-                topic,
-                message_encoding,
-                &BTreeMap::new(),
-            )
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
             .map_err(|e| self.mcap_error(e))
     }
 

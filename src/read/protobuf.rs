@@ -4,18 +4,14 @@
 //! In: one message's bytes and its log time. Out: a [`Sample`], or why the
 //! message cannot be used. Transport types end here.
 
-use nalgebra::{Quaternion, UnitQuaternion};
 use prost::Message;
 
 use super::ChannelKind;
 use crate::{
-    math::planar_from_3d,
+    math::planar_pose,
     proto,
     samples::{EncoderSample, PoseSample, Sample},
 };
-
-/// Quaternions shorter than this are rejected rather than normalised.
-const MIN_QUATERNION_NORM: f64 = 1e-6;
 
 pub(super) fn decode(kind: ChannelKind, data: &[u8], log_time_ns: i64) -> Result<Sample, String> {
     match kind {
@@ -39,25 +35,15 @@ pub(super) fn decode(kind: ChannelKind, data: &[u8], log_time_ns: i64) -> Result
                 None => log_time_ns,
             };
             let pose = message.pose.ok_or("the message has no pose")?;
-            let position = pose.position.ok_or("the pose has no position")?;
+            let p = pose.position.ok_or("the pose has no position")?;
             let q = pose.orientation.ok_or("the pose has no orientation")?;
-            let values = [position.x, position.y, q.x, q.y, q.z, q.w];
-            if values.iter().any(|v| !v.is_finite()) {
-                return Err(format!("the pose holds a non-finite value: {values:?}"));
-            }
-            let quaternion = Quaternion::new(q.w, q.x, q.y, q.z);
-            if quaternion.norm() < MIN_QUATERNION_NORM {
-                return Err(format!(
-                    "the orientation quaternion is (near) zero: {:?}",
-                    [q.x, q.y, q.z, q.w]
-                ));
-            }
-            let orientation = UnitQuaternion::from_quaternion(quaternion);
+            let pose_in_world = planar_pose([p.x, p.y], [q.x, q.y, q.z, q.w])?;
             Ok(Sample::Pose(PoseSample {
                 time_ns,
-                pose_in_world: planar_from_3d(position.x, position.y, &orientation),
+                pose_in_world,
             }))
         }
+        other => Err(format!("{other:?} messages are not protobuf")),
     }
 }
 
@@ -74,6 +60,6 @@ pub(super) fn frame_id(kind: ChannelKind, data: &[u8]) -> Option<String> {
         ChannelKind::PoseInFrame => foxglove::messages::PoseInFrame::decode(data)
             .ok()
             .map(|m| m.frame_id),
-        ChannelKind::WheelEncoders => None,
+        _ => None,
     }
 }

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use crate::{
-    config::RobotParams,
+    config::{RobotParams, Ros2Params},
     pipeline::{Calibration, SkippedStretch},
     umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
@@ -56,6 +56,24 @@ pub struct RobotReport {
     pub square_side_estimated: bool,
     /// Counter width, when the counters wrap.
     pub counter_bits: Option<u32>,
+    /// ROS 2 inputs: wheel joints and TF frames.
+    #[serde(default, skip_serializing_if = "Ros2Params::is_empty")]
+    pub ros2: Ros2Params,
+}
+
+impl RobotReport {
+    /// The nominal parameters again, e.g. to apply the report's correction
+    /// to other recordings.
+    pub fn params(&self) -> RobotParams {
+        RobotParams {
+            wheelbase_m: self.wheelbase_m,
+            wheel_diameter_m: self.wheel_diameter_m,
+            ticks_per_rev: self.ticks_per_rev,
+            square_side_m: Some(self.square_side_m),
+            counter_bits: self.counter_bits,
+            ros2: self.ros2.clone(),
+        }
+    }
 }
 
 /// One lap.
@@ -140,6 +158,7 @@ fn robot_report(robot: &RobotParams, square_side_m: f64, estimated: bool) -> Rob
         square_side_m,
         square_side_estimated: estimated,
         counter_bits: robot.counter_bits,
+        ros2: robot.ros2.clone(),
     }
 }
 

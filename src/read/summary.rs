@@ -1,0 +1,301 @@
+//! What a recording holds, from one streaming pass: channels, metadata,
+//! attachments, time span; and where its files are (one MCAP file, or the
+//! files a rosbag2 folder's `metadata.yaml` lists, in order).
+//!
+//! In: paths. Out: [`RecordingSummary`]s, the recordings under folders, and
+//! every record of a recording for copying.
+
+use std::{
+    collections::{BTreeMap, BTreeSet, HashMap},
+    path::{Path, PathBuf},
+};
+
+use mcap::records::Record;
+
+use super::{
+    ReadError, Result,
+    ros2::{self, BagInfo},
+    scan::{Cut, Flow, scan_records},
+    select::ChannelKind,
+};
+
+/// Name of the file that makes a folder a rosbag2 recording.
+pub const ROSBAG2_METADATA: &str = "metadata.yaml";
+
+/// One channel of a recording and what it holds. Channels of the files of
+/// a rosbag2 folder with the same topic, schema and encodings are one.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ChannelSummary {
+    /// Channel id in the (first) file.
+    pub id: u16,
+    /// Topic name.
+    pub topic: String,
+    /// Schema name; empty for schemaless channels.
+    pub schema_name: String,
+    /// Schema encoding; empty for schemaless channels.
+    pub schema_encoding: String,
+    /// Message encoding.
+    pub message_encoding: String,
+    /// Messages on the channel.
+    pub message_count: u64,
+    /// Log time of the channel's first message, ns.
+    pub first_log_time_ns: Option<u64>,
+    /// Log time of the channel's last message, ns.
+    pub last_log_time_ns: Option<u64>,
+}
+
+impl ChannelSummary {
+    /// Messages per second over the channel's log-time span, if it has one.
+    pub fn rate_hz(&self) -> Option<f64> {
+        let (first, last) = (self.first_log_time_ns?, self.last_log_time_ns?);
+        (self.message_count > 1 && last > first)
+            .then(|| (self.message_count - 1) as f64 / ((last - first) as f64 * 1e-9))
+    }
+
+    /// `topic (schema)`, for messages.
+    pub fn label(&self) -> String {
+        let schema = if self.schema_name.is_empty() {
+            "no schema"
+        } else {
+            &self.schema_name
+        };
+        format!("{} ({schema})", self.topic)
+    }
+
+    /// How umbmark would decode the channel, if it can.
+    pub fn kind(&self) -> Option<ChannelKind> {
+        ChannelKind::of(
+            &self.schema_name,
+            &self.schema_encoding,
+            &self.message_encoding,
+        )
+    }
+}
+
+/// An attachment of a recording.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AttachmentSummary {
+    /// Attachment name.
+    pub name: String,
+    /// Media type.
+    pub media_type: String,
+    /// Size in bytes.
+    pub size_bytes: u64,
+    /// Log time, ns.
+    pub log_time_ns: u64,
+}
+
+/// What a recording holds, from one streaming pass over it.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RecordingSummary {
+    /// The recording, as given (a file or a rosbag2 folder).
+    pub path: PathBuf,
+    /// Its MCAP files, in order.
+    pub files: Vec<PathBuf>,
+    /// What the rosbag2 `metadata.yaml` says, for a bag folder.
+    pub bag: Option<BagInfo>,
+    /// Header profile (of the first file).
+    pub profile: String,
+    /// Header library (of the first file).
+    pub library: String,
+    /// Channels, by first appearance.
+    pub channels: Vec<ChannelSummary>,
+    /// Metadata records in file order: name and key/value pairs.
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// Attachments in file order.
+    pub attachments: Vec<AttachmentSummary>,
+    /// Messages in the recording.
+    pub message_count: u64,
+    /// Earliest message log time, ns.
+    pub start_time_ns: Option<u64>,
+    /// Latest message log time, ns.
+    pub end_time_ns: Option<u64>,
+    /// Bytes read.
+    pub bytes_read: u64,
+    /// Set when a file is damaged or unfinished: where reading stopped.
+    pub cut: Option<Cut>,
+}
+
+impl RecordingSummary {
+    /// The key/value pairs of the last metadata record named `name`.
+    pub fn metadata_record(&self, name: &str) -> Option<&BTreeMap<String, String>> {
+        self.metadata
+            .iter()
+            .rev()
+            .find(|(record_name, _)| record_name == name)
+            .map(|(_, values)| values)
+    }
+}
+
+/// The MCAP files of a recording: the file itself, or the files a rosbag2
+/// folder's `metadata.yaml` lists (with what it says).
+pub fn recording_files(path: &Path) -> Result<(Vec<PathBuf>, Option<BagInfo>)> {
+    if !path.is_dir() {
+        return Ok((vec![path.to_path_buf()], None));
+    }
+    let metadata = path.join(ROSBAG2_METADATA);
+    let text = std::fs::read_to_string(&metadata).map_err(|source| match source.kind() {
+        std::io::ErrorKind::NotFound => ReadError::NoRecordings {
+            path: path.to_path_buf(),
+        },
+        _ => ReadError::Io {
+            path: metadata.clone(),
+            source,
+        },
+    })?;
+    let info = ros2::bag_info(path, &text).map_err(|reason| ReadError::Bag {
+        path: metadata,
+        reason,
+    })?;
+    Ok((info.files.clone(), Some(info)))
+}
+
+/// The recordings among `paths`: files as given; folders searched
+/// recursively for `*.mcap` files, a folder holding a rosbag2
+/// `metadata.yaml` being one recording. Each folder's finds are sorted by
+/// path; a folder without any is an error.
+pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut found: Vec<PathBuf> = Vec::new();
+    for path in paths {
+        let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        if !metadata.is_dir() || path.join(ROSBAG2_METADATA).is_file() {
+            found.push(path.clone());
+            continue;
+        }
+        let mut in_folder = Vec::new();
+        let mut walk = walkdir::WalkDir::new(path).sort_by_file_name().into_iter();
+        while let Some(entry) = walk.next() {
+            let entry = entry.map_err(|e| ReadError::Io {
+                path: e.path().map_or_else(|| path.clone(), Path::to_path_buf),
+                source: e
+                    .into_io_error()
+                    .unwrap_or_else(|| std::io::Error::other("walk failed")),
+            })?;
+            let is_dir = entry.file_type().is_dir();
+            if is_dir && entry.depth() > 0 && entry.path().join(ROSBAG2_METADATA).is_file() {
+                in_folder.push(entry.path().to_path_buf());
+                walk.skip_current_dir();
+            } else if !is_dir && entry.path().extension().is_some_and(|e| e == "mcap") {
+                in_folder.push(entry.path().to_path_buf());
+            }
+        }
+        if in_folder.is_empty() {
+            return Err(ReadError::NoRecordings { path: path.clone() });
+        }
+        found.extend(in_folder);
+    }
+    let mut seen = BTreeSet::new();
+    found.retain(|p| seen.insert(p.clone()));
+    Ok(found)
+}
+
+/// Streams every record of every file of the recording, chunks opened, to
+/// `visit` with the file's index: for copying a recording. Returns where a
+/// damaged file stopped being readable (the files after it are still read).
+pub fn for_each_record<E: From<ReadError>>(
+    path: &Path,
+    mut visit: impl FnMut(usize, Record<'_>) -> std::result::Result<(), E>,
+) -> std::result::Result<Option<Cut>, E> {
+    let (files, _) = recording_files(path)?;
+    let mut first_cut = None;
+    for (index, file) in files.iter().enumerate() {
+        let end = scan_records(file, |record| visit(index, record).map(|()| Flow::Continue))?;
+        first_cut = first_cut.or(end.cut);
+    }
+    Ok(first_cut)
+}
+
+/// Reads the whole recording once and says what it holds.
+pub fn summarize(path: &Path) -> Result<RecordingSummary> {
+    let (files, bag) = recording_files(path)?;
+    let mut summary = RecordingSummary {
+        path: path.to_path_buf(),
+        files: files.clone(),
+        bag,
+        profile: String::new(),
+        library: String::new(),
+        channels: Vec::new(),
+        metadata: Vec::new(),
+        attachments: Vec::new(),
+        message_count: 0,
+        start_time_ns: None,
+        end_time_ns: None,
+        bytes_read: 0,
+        cut: None,
+    };
+    // Channels are one across files when topic, schema and encodings agree.
+    type Content = (String, String, String, String);
+    let mut by_content: HashMap<Content, usize> = HashMap::new();
+    for (index, file) in files.iter().enumerate() {
+        let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
+        let mut channels: HashMap<u16, usize> = HashMap::new();
+        let end = scan_records(file, |record| {
+            match record {
+                Record::Header(header) if index == 0 => {
+                    summary.profile = header.profile;
+                    summary.library = header.library;
+                }
+                Record::Schema { header, .. } => {
+                    schemas.insert(header.id, (header.name, header.encoding));
+                }
+                Record::Channel(channel) => {
+                    let (schema_name, schema_encoding) =
+                        schemas.get(&channel.schema_id).cloned().unwrap_or_default();
+                    let content = (
+                        channel.topic.clone(),
+                        schema_name.clone(),
+                        schema_encoding.clone(),
+                        channel.message_encoding.clone(),
+                    );
+                    let at = *by_content.entry(content).or_insert_with(|| {
+                        summary.channels.push(ChannelSummary {
+                            id: channel.id,
+                            topic: channel.topic,
+                            schema_name,
+                            schema_encoding,
+                            message_encoding: channel.message_encoding,
+                            message_count: 0,
+                            first_log_time_ns: None,
+                            last_log_time_ns: None,
+                        });
+                        summary.channels.len() - 1
+                    });
+                    channels.insert(channel.id, at);
+                }
+                Record::Message { header, .. } => {
+                    summary.message_count += 1;
+                    let t = header.log_time;
+                    summary.start_time_ns = Some(summary.start_time_ns.map_or(t, |s| s.min(t)));
+                    summary.end_time_ns = Some(summary.end_time_ns.map_or(t, |e| e.max(t)));
+                    if let Some(&at) = channels.get(&header.channel_id) {
+                        let channel = &mut summary.channels[at];
+                        channel.message_count += 1;
+                        channel.first_log_time_ns =
+                            Some(channel.first_log_time_ns.map_or(t, |s| s.min(t)));
+                        channel.last_log_time_ns =
+                            Some(channel.last_log_time_ns.map_or(t, |e| e.max(t)));
+                    }
+                }
+                Record::Metadata(metadata) => {
+                    summary.metadata.push((metadata.name, metadata.metadata))
+                }
+                Record::Attachment { header, data, .. } => {
+                    summary.attachments.push(AttachmentSummary {
+                        name: header.name,
+                        media_type: header.media_type,
+                        size_bytes: data.len() as u64,
+                        log_time_ns: header.log_time,
+                    })
+                }
+                _ => {}
+            }
+            Ok::<_, ReadError>(Flow::Continue)
+        })?;
+        summary.bytes_read += end.bytes_read;
+        summary.cut = summary.cut.take().or(end.cut);
+    }
+    Ok(summary)
+}
