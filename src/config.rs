@@ -181,13 +181,11 @@ impl RawParams {
                 toml::Value::String(s) => s,
                 other => other.to_string(),
             };
-            if key.ends_with("_joint") || key.ends_with("_frame") {
-                if text.trim().is_empty() {
-                    return Err(ConfigError::Toml {
-                        path,
-                        reason: format!("{key} is empty"),
-                    });
-                }
+            if (key.ends_with("_joint") || key.ends_with("_frame")) && text.trim().is_empty() {
+                return Err(ConfigError::Toml {
+                    path,
+                    reason: format!("{key} is empty"),
+                });
             }
             self.values.insert(key, (text, source.clone()));
         }
