@@ -41,7 +41,7 @@ pub enum PipelineError {
         source: std::io::Error,
     },
     /// No lap was found in a direction.
-    #[error("no {direction} lap found in {inputs}{}", skipped_note(.skipped))]
+    #[error("no {direction} lap found in {inputs}{}", skipped_note(*.skipped, .first_skipped, .notes))]
     NoLaps {
         /// The direction without laps.
         direction: Direction,
@@ -49,6 +49,10 @@ pub enum PipelineError {
         inputs: String,
         /// How many stretches were skipped.
         skipped: usize,
+        /// Why the first of them was.
+        first_skipped: Option<String>,
+        /// What else went wrong on the way (skipped messages, a cut file).
+        notes: Vec<String>,
     },
     /// A figure could not be drawn.
     #[error("{reason}")]
@@ -79,10 +83,18 @@ pub enum PipelineError {
     },
 }
 
-fn skipped_note(skipped: &usize) -> String {
-    match skipped {
-        0 => String::new(),
-        n => format!(" ({n} stretches of motion were skipped; see the log with -v)"),
+fn skipped_note(skipped: usize, first: &Option<String>, notes: &[String]) -> String {
+    let mut parts = Vec::new();
+    if let Some(first) = first {
+        parts.push(format!(
+            "{skipped} stretches of motion are not laps, the first: {first}"
+        ));
+    }
+    parts.extend(notes.iter().cloned());
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", parts.join("; "))
     }
 }
 
@@ -211,10 +223,11 @@ impl Calibration {
     /// Whether anything was skipped or lost (exit code 3).
     pub fn lost_something(&self) -> bool {
         !self.skipped.is_empty()
-            || self
-                .inputs
-                .iter()
-                .any(|i| i.stats.cut.is_some() || i.stats.undecodable_messages > 0)
+            || self.inputs.iter().any(|i| {
+                i.stats.cut.is_some()
+                    || i.stats.undecodable_messages > 0
+                    || i.stats.skipped_joint_states > 0
+            })
     }
 }
 
@@ -512,6 +525,22 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                 cut.reason
             ));
         }
+        if result.stats.skipped_joint_states > 0 {
+            warnings.push(format!(
+                "{}: {} JointState messages lacked a wheel joint or had name and position of different lengths, and were skipped",
+                result.input.path.display(),
+                result.stats.skipped_joint_states
+            ));
+        }
+        if result.stats.unresolved_transforms > 0 {
+            warnings.push(format!(
+                "{}: {} TF messages held no transform from {} to {}",
+                result.input.path.display(),
+                result.stats.unresolved_transforms,
+                result.robot.decode_options().tf_parent_frame,
+                result.robot.decode_options().tf_child_frame
+            ));
+        }
         if result.stats.undecodable_messages > 0 {
             warnings.push(format!(
                 "{}: {} messages could not be decoded and were skipped; the first: {}",
@@ -556,6 +585,8 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                 direction,
                 inputs: inputs_label(),
                 skipped: skipped.len(),
+                first_skipped: skipped.first().map(|s| s.stretch.reason.clone()),
+                notes: warnings,
             });
         }
         if errors.len() < 5 {

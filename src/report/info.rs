@@ -19,6 +19,28 @@ pub fn write_text(
     out: &mut impl Write,
 ) -> io::Result<()> {
     writeln!(out, "{}", summary.path.display())?;
+    if let Some(bag) = &summary.bag {
+        let files: Vec<String> = bag
+            .files
+            .iter()
+            .map(|f| {
+                f.file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+            })
+            .collect();
+        writeln!(
+            out,
+            "  rosbag2 (metadata.yaml version {}): storage {}, {} messages over {:.3} s, files: {}",
+            bag.version,
+            bag.storage_identifier,
+            bag.message_count,
+            bag.duration_ns as f64 * 1e-9,
+            files.join(", ")
+        )?;
+        for (topic, type_name, count) in &bag.topics {
+            writeln!(out, "    {topic} ({type_name}): {count} messages")?;
+        }
+    }
     writeln!(
         out,
         "  library: {:?}, profile: {:?}",

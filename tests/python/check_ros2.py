@@ -1,0 +1,200 @@
+#!/usr/bin/env python3
+"""Checks umbmark on ROS 2 recordings with independent ROS 2 readers.
+
+1. The fixtures in fixtures/ros2/ (written by `rosbags`) open with the
+   `rosbags` reader, and `umbmark calibrate`'s lap errors and E_d, E_b agree
+   with a computation done here from messages decoded by
+   `mcap-ros2-support`: wheel angles to distances, midpoint dead reckoning,
+   the ground truth (PoseStamped, Odometry, or TF composed with /tf_static)
+   where the robot stands at each lap's start and end.
+2. The `nav_msgs/msg/Odometry` messages umbmark writes (/umbmark/odom,
+   /umbmark/odom_raw) decode with `mcap-ros2-support` from the schema in the
+   file, and equal the Foxglove odometry channels.
+
+usage: check_ros2.py UMBMARK_BINARY
+"""
+import json
+import math
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+ROOT = Path(__file__).resolve().parents[2]
+FIX = ROOT / "fixtures" / "ros2"
+FAILURES = []
+
+
+def check(condition, message):
+    if not condition:
+        FAILURES.append(message)
+        print("FAIL:", message)
+
+
+def messages(path):
+    """(schema name, topic, log time, decoded message) of a recording: a
+    rosbag2 folder through the `rosbags` reader and typestore, a single MCAP
+    file through `mcap-ros2-support`."""
+    if path.is_dir():
+        typestore = get_typestore(Stores.ROS2_HUMBLE)
+        with Reader(path) as bag:
+            for connection, timestamp, data in bag.messages():
+                yield connection.msgtype, connection.topic, timestamp, typestore.deserialize_cdr(data, connection.msgtype)
+        return
+    factory = DecoderFactory()
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            yield schema.name, channel.topic, message.log_time, factory.decoder_for(channel.message_encoding, schema)(message.data)
+
+
+def qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def rotate(q, v):
+    w, x, y, z = qmul(qmul(q, (0.0, *v)), (q[0], -q[1], -q[2], -q[3]))
+    return (x, y, z)
+
+
+def compose(a, b):
+    """(translation, quaternion) a * b."""
+    ta, qa = a
+    tb, qb = b
+    r = rotate(qa, tb)
+    return ((ta[0] + r[0], ta[1] + r[1], ta[2] + r[2]), qmul(qa, qb))
+
+
+def yaw(q):
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def stamp_ns(header, log_time):
+    t = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+    return t or log_time
+
+
+def read(path):
+    joints, poses = [], []
+    static = {}
+    for schema_name, topic, log_time, decoded in messages(path):
+        if schema_name == "sensor_msgs/msg/JointState":
+            names = list(decoded.name)
+            left, right = names.index("wheel_left_joint"), names.index("wheel_right_joint")
+            joints.append((stamp_ns(decoded.header, log_time), decoded.position[left], decoded.position[right]))
+        elif schema_name == "geometry_msgs/msg/PoseStamped":
+            p, q = decoded.pose.position, decoded.pose.orientation
+            poses.append((stamp_ns(decoded.header, log_time), (p.x, p.y, yaw((q.w, q.x, q.y, q.z)))))
+        elif schema_name == "nav_msgs/msg/Odometry":
+            p, q = decoded.pose.pose.position, decoded.pose.pose.orientation
+            poses.append((stamp_ns(decoded.header, log_time), (p.x, p.y, yaw((q.w, q.x, q.y, q.z)))))
+        elif schema_name == "tf2_msgs/msg/TFMessage":
+            for t in decoded.transforms:
+                tr, r = t.transform.translation, t.transform.rotation
+                edge = ((tr.x, tr.y, tr.z), (r.w, r.x, r.y, r.z))
+                if topic == "/tf_static":
+                    static[t.child_frame_id] = (t.header.frame_id, edge)
+                elif t.header.frame_id == "world" and t.child_frame_id == "mocap_marker":
+                    parent, marker_from_base = static["base_link"]
+                    assert parent == "mocap_marker"
+                    (x, y, _), q = compose(edge, marker_from_base)
+                    poses.append((stamp_ns(t.header, log_time), (x, y, yaw(q))))
+    return joints, poses
+
+
+def lap_error(joints, poses, start, end, b, radius):
+    window = [j for j in joints if start <= j[0] <= end]
+    x = y = th = 0.0
+    for (_, l0, r0), (_, l1, r1) in zip(window, window[1:]):
+        dl, dr = (l1 - l0) * radius, (r1 - r0) * radius
+        d, dth = (dl + dr) / 2, (dr - dl) / b
+        x, y, th = x + d * math.cos(th + dth / 2), y + d * math.sin(th + dth / 2), th + dth
+    p0 = max((p for p in poses if p[0] <= start), key=lambda p: p[0])[1]
+    p1 = min((p for p in poses if p[0] >= end), key=lambda p: p[0])[1]
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    ax, ay, ath = c * dx + s * dy, -s * dx + c * dy, p1[2] - p0[2]
+    return ax - x, ay - y, math.atan2(math.sin(ath - th), math.cos(ath - th))
+
+
+def robot():
+    values = {}
+    for line in (FIX / "robot.toml").read_text().splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = (part.strip() for part in line.split("=", 1))
+            values[key] = float(value)
+    return values
+
+
+def check_written(written):
+    factory = DecoderFactory()
+    odom, foxglove = {}, {}
+    with open(written, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic in ("/umbmark/odom", "/umbmark/odom_raw"):
+                check(schema.name == "nav_msgs/msg/Odometry" and schema.encoding == "ros2msg"
+                      and channel.message_encoding == "cdr", f"{written.name}: {channel.topic} schema")
+                m = factory.decoder_for(channel.message_encoding, schema)(message.data)
+                odom[(channel.topic, stamp_ns(m.header, 0))] = (m.pose.pose.position.x, m.pose.pose.position.y)
+            elif channel.topic in ("/umbmark/odometry/corrected", "/umbmark/odometry/raw"):
+                from mcap_protobuf.decoder import DecoderFactory as Protobuf
+                m = Protobuf().decoder_for("protobuf", schema)(message.data)
+                t = m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos
+                foxglove[(channel.topic, t)] = (m.pose.position.x, m.pose.position.y)
+    pairs = {"/umbmark/odom": "/umbmark/odometry/corrected", "/umbmark/odom_raw": "/umbmark/odometry/raw"}
+    check(len(odom) == len(foxglove) and len(odom) > 1000, f"{written.name}: {len(odom)} vs {len(foxglove)} odometry messages")
+    for (topic, t), xy in odom.items():
+        other = foxglove.get((pairs[topic], t))
+        if other is None or math.dist(xy, other) > 1e-12:
+            check(False, f"{written.name}: {topic} at {t} differs from the Foxglove channel")
+            break
+    print(f"{written.name}: {len(odom)} nav_msgs/msg/Odometry messages decode and match")
+
+
+def main(binary):
+    params = robot()
+    b, radius = params["wheelbase_m"], params["wheel_diameter_m"] / 2
+    for name in ("short-pose-stamped", "short-odometry", "short-tf.mcap"):
+        path = FIX / name
+        joints, poses = read(path)
+        with tempfile.TemporaryDirectory() as out:
+            run = subprocess.run([binary, "calibrate", str(path), "--robot", str(FIX / "robot.toml"), "--out", out],
+                                 capture_output=True, text=True)
+            check(run.returncode == 0, f"{name}: calibrate exit {run.returncode}: {run.stderr}")
+            stem = Path(name).stem
+            report = json.loads((Path(out) / stem / "report.json").read_text())
+            check_written(Path(out) / stem / f"{stem}.umbmark.mcap")
+        sums = {"cw": [0.0, 0], "ccw": [0.0, 0]}
+        for lap in report["laps"]:
+            ex, ey, eth = lap_error(joints, poses, lap["start_time_ns"], lap["end_time_ns"], b, radius)
+            e = lap["error"]
+            check(abs(ex - e["x_m"]) < 1e-6 and abs(ey - e["y_m"]) < 1e-6 and abs(eth - e["theta_rad"]) < 1e-6,
+                  f"{name} lap {lap['index']}: here ({ex}, {ey}, {eth}), umbmark {e}")
+            sums[lap["direction"]][0] += ex
+            sums[lap["direction"]][1] += 1
+        side = params["square_side_m"]
+        xcw, xccw = sums["cw"][0] / sums["cw"][1], sums["ccw"][0] / sums["ccw"][1]
+        alpha = (xcw + xccw) / (-4 * side) * 180 / math.pi
+        beta = (xcw - xccw) / (-4 * side) * 180 / math.pi
+        r = (side / 2) / math.sin(math.radians(beta) / 2)
+        e_d, e_b = (r + b / 2) / (r - b / 2), 90 / (90 - alpha)
+        u = report["umbmark"]
+        check(abs(u["e_d"] - e_d) < 1e-7 and abs(u["e_b"] - e_b) < 1e-7,
+              f"{name}: E_d, E_b here {e_d}, {e_b}; umbmark {u['e_d']}, {u['e_b']}")
+        print(f"{name}: {len(report['laps'])} laps agree; E_d {e_d:.7f}, E_b {e_b:.7f}")
+    if FAILURES:
+        print(f"{len(FAILURES)} failures")
+        sys.exit(1)
+    print("all checks passed")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
