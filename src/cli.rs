@@ -75,6 +75,15 @@ pub struct RunArgs {
     /// Write the reports only, no calibrated MCAP copies.
     #[arg(long)]
     pub report_only: bool,
+    /// A damaged recording (cut short, corrupt chunks) is an error, not a warning.
+    #[arg(long)]
+    pub strict: bool,
+    /// How far back in time an encoder sample may arrive and still be put in order, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = non_negative_f64)]
+    pub reorder_window_s: f64,
+    /// Wheel speed above which an encoder step is a glitch (not integrated), m/s.
+    #[arg(long, value_name = "M/S", default_value_t = 5.0, value_parser = positive_f64)]
+    pub max_wheel_speed_mps: f64,
     #[command(flatten)]
     pub export: ExportArgs,
     #[command(flatten)]
@@ -88,6 +97,9 @@ impl From<&RunArgs> for BatchOptions {
                 robot_file: args.input.robot.clone(),
                 select: SelectOptions::from(&args.input.topics),
                 max_ground_truth_gap_s: args.max_ground_truth_gap_s,
+                reorder_window_s: args.reorder_window_s,
+                max_wheel_speed_mps: args.max_wheel_speed_mps,
+                strict: args.strict,
                 ..CalibrateOptions::default()
             },
             export: ExportOptions::from(&args.export),

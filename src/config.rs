@@ -73,7 +73,7 @@ pub enum ConfigError {
         /// The value as written.
         value: String,
         /// Where it was written.
-        origin: Source,
+        origin: String,
         /// What is wrong with it.
         reason: String,
     },
@@ -90,8 +90,9 @@ pub enum ConfigError {
 /// `pub type Result` of the config stage.
 pub type Result<T> = std::result::Result<T, ConfigError>;
 
-/// Nominal robot parameters and the test's square.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Nominal robot parameters and the test's square. Two are equal when
+/// their values are, wherever they were read.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RobotParams {
     /// Nominal wheelbase b, m.
     pub wheelbase_m: f64,
@@ -107,6 +108,29 @@ pub struct RobotParams {
     /// ROS 2 inputs: names of the wheel joints and the TF ground truth's frames.
     #[serde(skip_serializing_if = "Ros2Params::is_empty", default)]
     pub ros2: Ros2Params,
+    /// Where each key was read (for messages).
+    #[serde(skip)]
+    pub sources: BTreeMap<String, String>,
+}
+
+impl PartialEq for RobotParams {
+    fn eq(&self, other: &Self) -> bool {
+        (
+            self.wheelbase_m,
+            self.wheel_diameter_m,
+            self.ticks_per_rev,
+            self.square_side_m,
+            self.counter_bits,
+            &self.ros2,
+        ) == (
+            other.wheelbase_m,
+            other.wheel_diameter_m,
+            other.ticks_per_rev,
+            other.square_side_m,
+            other.counter_bits,
+            &other.ros2,
+        )
+    }
 }
 
 /// Parameters only ROS 2 inputs use.
@@ -219,6 +243,11 @@ impl RawParams {
                 ground_truth_parent_frame: text("ground_truth_parent_frame"),
                 ground_truth_child_frame: text("ground_truth_child_frame"),
             },
+            sources: self
+                .values
+                .iter()
+                .map(|(key, (_, source))| (key.clone(), source.to_string()))
+                .collect(),
         })
     }
 
@@ -272,7 +301,7 @@ impl RawParams {
         ConfigError::Invalid {
             key: key.to_string(),
             value,
-            origin,
+            origin: origin.to_string(),
             reason: reason.to_string(),
         }
     }

@@ -19,13 +19,14 @@ use mcap::records::Record;
 use prost::Message;
 
 use crate::{
+    clean::{CleanOptions, EncoderCleaner},
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, PipelineError, Result, lap_path},
+    pipeline::{Calibration, InputResult, Result, lap_path},
     read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
-    samples::{PoseSample, Sample},
+    samples::{EncoderSample, PoseSample, Sample},
     umbmark::Correction,
     write::{self, McapCopy, NewSchema},
 };
@@ -78,6 +79,7 @@ struct Pending {
 
 /// The two dead reckonings written while the encoder messages stream past.
 struct OdometryStreams {
+    cleaner: EncoderCleaner,
     raw: DeadReckoner,
     corrected: DeadReckoner,
     params: [OdometryParams; 2],
@@ -87,11 +89,11 @@ struct OdometryStreams {
     keep: VecDeque<i64>,
     min_period_ns: i64,
     last_written_ns: Option<i64>,
-    last_time_ns: i64,
 }
 
 impl OdometryStreams {
     fn new(
+        clean: CleanOptions,
         params: [OdometryParams; 2],
         start: Pose2,
         anchors: Vec<(i64, Pose2)>,
@@ -99,6 +101,7 @@ impl OdometryStreams {
         options: ExportOptions,
     ) -> Self {
         Self {
+            cleaner: EncoderCleaner::new(clean),
             raw: DeadReckoner::new(params[0], start),
             corrected: DeadReckoner::new(params[1], start),
             params,
@@ -106,17 +109,27 @@ impl OdometryStreams {
             keep: keep.into(),
             min_period_ns: (1e9 / options.odometry_hz).round() as i64,
             last_written_ns: None,
-            last_time_ns: i64::MIN,
         }
     }
 
-    /// Integrates one encoder sample; returns the raw and corrected poses to
-    /// write, if any.
-    fn push(&mut self, sample: &crate::samples::EncoderSample) -> Option<[PoseSample; 2]> {
-        if sample.time_ns <= self.last_time_ns {
-            return None; // out of order or repeated: not integrated (as in calibrate)
-        }
-        self.last_time_ns = sample.time_ns;
+    /// Takes one encoder sample in file order; returns the raw and corrected
+    /// poses to write, cleaned as in calibration (see `clean`).
+    fn push(&mut self, sample: EncoderSample) -> Vec<[PoseSample; 2]> {
+        let ready = self.cleaner.push(sample);
+        ready.iter().filter_map(|s| self.integrate(s)).collect()
+    }
+
+    /// The poses of the samples the cleaner still holds.
+    fn finish(&mut self) -> Vec<[PoseSample; 2]> {
+        let cleaner = std::mem::replace(
+            &mut self.cleaner,
+            EncoderCleaner::new(CleanOptions::new(1.0, None)),
+        );
+        let (rest, _) = cleaner.finish();
+        rest.iter().filter_map(|s| self.integrate(s)).collect()
+    }
+
+    fn integrate(&mut self, sample: &EncoderSample) -> Option<[PoseSample; 2]> {
         let mut anchored = false;
         while let Some(&(time_ns, pose)) = self.anchors.front() {
             if time_ns > sample.time_ns {
@@ -172,6 +185,32 @@ struct OdometrySource<'a> {
     streams: OdometryStreams,
 }
 
+/// Writes one sample's raw and corrected poses, at the sample's time, on the
+/// Foxglove channels and, for ROS 2 inputs, the `nav_msgs/msg/Odometry` ones.
+fn write_poses(
+    out: &mut McapCopy,
+    poses: &[PoseSample; 2],
+    frame_id: &str,
+    pose_channels: [u16; 2],
+    ros2_channels: Option<[u16; 2]>,
+    buffer: &mut Vec<u8>,
+) -> Result<()> {
+    let log_time_ns = log_time(poses[0].time_ns);
+    for (channel, pose) in pose_channels.iter().zip(poses) {
+        buffer.clear();
+        write::pose_in_frame(pose, frame_id)
+            .encode(buffer)
+            .expect("a Vec grows as needed");
+        out.write(*channel, log_time_ns, buffer)?;
+    }
+    if let Some(channels) = ros2_channels {
+        for (channel, pose) in channels.iter().zip(poses) {
+            out.write(*channel, log_time_ns, &write::ros2_odometry(pose, frame_id))?;
+        }
+    }
+    Ok(())
+}
+
 /// Copies `input` to `destination` with the odometry channels and `additions`.
 fn copy_with_odometry(
     input: &Path,
@@ -179,7 +218,7 @@ fn copy_with_odometry(
     destination: &Path,
     source: OdometrySource<'_>,
     additions: Additions,
-) -> Result<PathBuf> {
+) -> Result<(PathBuf, read::Damage)> {
     let OdometrySource {
         encoders,
         decode,
@@ -216,7 +255,7 @@ fn copy_with_odometry(
     let mut current_file = None;
     let mut encoder_channels = std::collections::BTreeSet::new();
     let mut buffer = Vec::new();
-    let cut = read::for_each_record(input, |file, record| -> Result<()> {
+    let damage = read::for_each_record(input, |file, record| -> Result<()> {
         if current_file != Some(file) {
             current_file = Some(file);
             out.start_file();
@@ -249,33 +288,27 @@ fn copy_with_odometry(
         let Some(Sample::Encoder(sample)) = decoder.sample(encoders, data, log_time_ns) else {
             return Ok(());
         };
-        let Some(poses) = streams.push(&sample) else {
-            return Ok(());
-        };
-        for (channel, pose) in pose_channels.iter().zip(&poses) {
-            buffer.clear();
-            write::pose_in_frame(pose, &frame_id)
-                .encode(&mut buffer)
-                .expect("a Vec grows as needed");
-            out.write(*channel, header.log_time, &buffer)?;
-        }
-        if let Some(channels) = &ros2_channels {
-            for (channel, pose) in channels.iter().zip(&poses) {
-                out.write(
-                    *channel,
-                    header.log_time,
-                    &write::ros2_odometry(pose, &frame_id),
-                )?;
-            }
+        for poses in streams.push(sample) {
+            write_poses(
+                &mut out,
+                &poses,
+                &frame_id,
+                pose_channels,
+                ros2_channels,
+                &mut buffer,
+            )?;
         }
         Ok(())
     })?;
-    if let Some(cut) = cut {
-        return Err(PipelineError::Damaged {
-            path: input.to_path_buf(),
-            offset: cut.offset,
-            reason: cut.reason,
-        });
+    for poses in streams.finish() {
+        write_poses(
+            &mut out,
+            &poses,
+            &frame_id,
+            pose_channels,
+            ros2_channels,
+            &mut buffer,
+        )?;
     }
     for m in pending {
         out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
@@ -286,7 +319,7 @@ fn copy_with_odometry(
     if let Some((name, data)) = additions.attachment {
         out.attach(&name, "application/json", last_log_time, &data)?;
     }
-    Ok(out.finish()?)
+    Ok((out.finish()?, damage))
 }
 
 fn encode(message: &impl Message) -> Vec<u8> {
@@ -322,7 +355,23 @@ pub fn write_calibrated(
     let start = laps
         .first()
         .map_or(Pose2::identity(), |(_, l)| l.start_in_world);
+    // A stream in order needs no reorder window: its samples are written
+    // right after their messages, in log-time order.
+    let in_order = input.clean.reordered
+        + input.clean.duplicates
+        + input.clean.conflicting
+        + input.clean.too_late
+        == 0;
+    let clean = CleanOptions {
+        reorder_window_ns: if in_order {
+            0
+        } else {
+            input.clean_options.reorder_window_ns
+        },
+        ..input.clean_options
+    };
     let streams = OdometryStreams::new(
+        clean,
         [nominal, corrected],
         start,
         laps.iter()
@@ -368,6 +417,7 @@ pub fn write_calibrated(
             i64::try_from(first_time).unwrap_or(0),
         )),
     });
+    // What the input could not give is in the calibration's warnings already.
     copy_with_odometry(
         &input.input.path,
         all_inputs,
@@ -394,12 +444,13 @@ pub fn write_calibrated(
             )),
         },
     )
+    .map(|(path, _)| path)
 }
 
 /// Writes a copy of `input` with the odometry of `robot` before and after
 /// `correction` (`umbmark correct`). The odometry starts at the first
 /// ground-truth pose when the recording has one, else at the origin of
-/// frame `odom`.
+/// frame `odom`. Returns the copy and what a damaged input could not give.
 pub fn write_corrected(
     input: &Path,
     robot: &RobotParams,
@@ -408,7 +459,7 @@ pub fn write_corrected(
     destination: &Path,
     all_inputs: &[PathBuf],
     options: ExportOptions,
-) -> Result<PathBuf> {
+) -> Result<(PathBuf, read::Damage)> {
     let summary = read::summarize(input)?;
     let encoders = read::select_role(
         &summary,
@@ -441,6 +492,10 @@ pub fn write_corrected(
             decode,
             frame_id,
             streams: OdometryStreams::new(
+                CleanOptions::new(
+                    nominal.left_m_per_tick.max(nominal.right_m_per_tick),
+                    robot.counter_bits,
+                ),
                 [nominal, corrected],
                 start,
                 Vec::new(),

@@ -508,6 +508,7 @@ mod tests {
             square_side_m: Some(SIDE_M),
             counter_bits: None,
             ros2: Default::default(),
+            sources: Default::default(),
         })
     }
 

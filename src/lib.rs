@@ -25,8 +25,10 @@
 
 pub mod batch;
 pub mod check;
+pub mod clean;
 pub mod config;
 pub mod export;
+pub mod interrupt;
 pub mod laps;
 pub mod math;
 pub mod odometry;

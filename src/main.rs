@@ -120,7 +120,9 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
                 continue;
             }
         };
-        if summary.cut.is_some() && outcome == Outcome::Success {
+        if (summary.cut.is_some() || !summary.corrupt_chunks.is_empty())
+            && outcome == Outcome::Success
+        {
             outcome = Outcome::Partial;
         }
         let encoders = read::select_role(
@@ -258,7 +260,7 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
     let mut all_inputs = args.inputs.clone();
     all_inputs.push(args.calibration.clone());
     let stems = output_names(&args.inputs);
-    let results: Vec<Result<PathBuf>> = args
+    let results: Vec<Result<(PathBuf, read::Damage)>> = args
         .inputs
         .par_iter()
         .zip(&stems)
@@ -279,9 +281,16 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
     let mut outcomes = Vec::new();
     for result in results {
         outcomes.push(match result {
-            Ok(path) => {
+            Ok((path, damage)) => {
                 println!("{}", path.display());
-                Outcome::Success
+                for problem in damage.describe() {
+                    eprintln!("warning: {problem}; the copy holds what could be read");
+                }
+                if damage.is_empty() {
+                    Outcome::Success
+                } else {
+                    Outcome::Partial
+                }
             }
             Err(error) => {
                 eprintln!("error: {error:#}");

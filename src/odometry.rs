@@ -162,6 +162,7 @@ mod tests {
             square_side_m: Some(4.0),
             counter_bits: None,
             ros2: Default::default(),
+            sources: Default::default(),
         }
     }
 

@@ -14,12 +14,13 @@ use std::{
 use rayon::prelude::*;
 
 use crate::{
+    clean::{CleanOptions, CleanStats, EncoderCleaner},
     config::{self, RawParams, RobotParams},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{DeadReckoner, OdometryParams, integrate},
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
-    samples::{PoseSample, Sample},
+    samples::{EncoderSample, PoseSample, Sample},
     umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
 };
 
@@ -63,15 +64,13 @@ pub enum PipelineError {
     /// An output could not be written.
     #[error(transparent)]
     Write(#[from] crate::write::WriteError),
-    /// A recording is damaged where a complete copy is needed.
-    #[error("{path}: cannot copy past byte {offset}: {reason}")]
+    /// A damaged recording, with `--strict`.
+    #[error("{path} is damaged (--strict makes this an error): {}", .problems.join("; "))]
     Damaged {
         /// The recording.
         path: PathBuf,
-        /// Bytes read before the problem.
-        offset: u64,
-        /// What was wrong.
-        reason: String,
+        /// What is wrong.
+        problems: Vec<String>,
     },
     /// The recordings of one run describe different robots.
     #[error("{path} has other robot parameters than {first}: one run must be one robot")]
@@ -110,8 +109,15 @@ pub struct CalibrateOptions {
     pub select: SelectOptions,
     /// Lap segmentation tolerances.
     pub laps: LapOptions,
-    /// Longest gap in the ground truth to interpolate across, s.
+    /// Longest distance in time from a lap's start or end to the
+    /// ground-truth sample used, s.
     pub max_ground_truth_gap_s: f64,
+    /// How far back in time an encoder sample may arrive and still be put in order, s.
+    pub reorder_window_s: f64,
+    /// Wheel speed above which an encoder step is a glitch, m/s.
+    pub max_wheel_speed_mps: f64,
+    /// A damaged recording (cut short, corrupt chunks) is an error.
+    pub strict: bool,
 }
 
 impl Default for CalibrateOptions {
@@ -121,6 +127,9 @@ impl Default for CalibrateOptions {
             select: SelectOptions::default(),
             laps: LapOptions::default(),
             max_ground_truth_gap_s: 0.5,
+            reorder_window_s: 0.5,
+            max_wheel_speed_mps: 5.0,
+            strict: false,
         }
     }
 }
@@ -180,6 +189,14 @@ pub struct InputResult {
     pub selection: Selection,
     /// Counts from reading.
     pub stats: SampleStats,
+    /// How the encoder stream was cleaned.
+    pub clean_options: CleanOptions,
+    /// What cleaning the encoder stream dropped or flagged.
+    pub clean: CleanStats,
+    /// Ground-truth samples dropped for repeating another's time.
+    pub truth_duplicates: u64,
+    /// Legs of the laps found when L is not used (to diagnose a wrong L).
+    pub free_legs_m: Vec<f64>,
     /// Laps found, by start time.
     pub laps: Vec<MeasuredLap>,
     /// Stretches skipped, by start time.
@@ -225,6 +242,9 @@ impl Calibration {
         !self.skipped.is_empty()
             || self.inputs.iter().any(|i| {
                 i.stats.cut.is_some()
+                    || !i.stats.corrupt_chunks.is_empty()
+                    || i.clean.lost_something()
+                    || i.truth_duplicates > 0
                     || i.stats.undecodable_messages > 0
                     || i.stats.skipped_joint_states > 0
             })
@@ -265,6 +285,8 @@ fn is_bump_recording(summary: &read::RecordingSummary) -> bool {
 struct GroundTruthTrack {
     samples: VecDeque<PoseSample>,
     max_gap_ns: i64,
+    /// Samples dropped for repeating the time of another.
+    duplicates: u64,
 }
 
 impl GroundTruthTrack {
@@ -275,7 +297,8 @@ impl GroundTruthTrack {
             .rposition(|s| s.time_ns <= sample.time_ns)
             .map_or(0, |i| i + 1);
         if at > 0 && self.samples[at - 1].time_ns == sample.time_ns {
-            return; // a duplicate
+            self.duplicates += 1;
+            return;
         }
         self.samples.insert(at, sample);
     }
@@ -352,76 +375,170 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     )?;
     let bumps = input.bumps || is_bump_recording(&summary);
     let nominal = OdometryParams::nominal(&robot);
-
-    let mut segmenter = Segmenter::new(nominal, robot.square_side_m, options.laps);
-    let mut truth = GroundTruthTrack {
-        samples: VecDeque::new(),
-        max_gap_ns: (options.max_ground_truth_gap_s * 1e9) as i64,
+    let mut laps = LapAssembler {
+        source: &input.path,
+        bumps,
+        nominal,
+        segmenter: Segmenter::new(nominal, robot.square_side_m, options.laps),
+        // Without L, to tell a wrong L from a recording without laps.
+        free: robot
+            .square_side_m
+            .map(|_| Segmenter::new(nominal, None, options.laps)),
+        free_legs_m: Vec::new(),
+        truth: GroundTruthTrack {
+            samples: VecDeque::new(),
+            max_gap_ns: (options.max_ground_truth_gap_s * 1e9) as i64,
+            duplicates: 0,
+        },
+        pending: Vec::new(),
+        laps: Vec::new(),
+        skipped: Vec::new(),
     };
-    let mut pending: Vec<LapWindow> = Vec::new();
-    let mut laps = Vec::new();
-    let mut skipped = Vec::new();
-    let measure = |window: LapWindow,
-                   truth: &GroundTruthTrack,
-                   laps: &mut Vec<_>,
-                   skipped: &mut Vec<Skipped>| {
-        match measure_lap(&input.path, bumps, window, truth, nominal) {
-            Ok(lap) => laps.push(lap),
-            Err(stretch) => skipped.push(stretch),
-        }
-    };
-    let mut last_encoder_ns = i64::MIN;
+    let clean_options = clean_options(&robot, options);
+    let mut cleaner = EncoderCleaner::new(clean_options);
     let decode = robot.decode_options();
     let stats = read::read_samples(&input.path, &selection, &decode, |sample| match sample {
-        Sample::Pose(pose) => truth.push(pose),
+        Sample::Pose(pose) => laps.truth.push(pose),
         Sample::Encoder(encoder) => {
-            if encoder.time_ns <= last_encoder_ns {
-                return; // out of order or duplicate: ordering comes with the fault-handling work
+            for sample in cleaner.push(encoder) {
+                laps.push(sample);
             }
-            last_encoder_ns = encoder.time_ns;
-            segmenter.push(encoder);
-            for found in segmenter.drain() {
-                match found {
-                    Found::Lap(window) => pending.push(window),
-                    Found::Skipped(stretch) => skipped.push(stretch),
-                }
-            }
-            let latest = truth.latest_ns().unwrap_or(i64::MIN);
-            let (ready, waiting): (Vec<_>, Vec<_>) =
-                pending.drain(..).partition(|w| latest > w.end_time_ns);
-            pending = waiting;
-            for window in ready {
-                measure(window, &truth, &mut laps, &mut skipped);
-            }
-            let keep_from = pending
-                .iter()
-                .map(|w| w.start_time_ns)
-                .chain(segmenter.earliest_pending_ns())
-                .min()
-                .unwrap_or(encoder.time_ns);
-            truth.forget_before(keep_from);
         }
     })?;
-    for found in segmenter.finish() {
-        match found {
-            Found::Lap(window) => pending.push(window),
-            Found::Skipped(stretch) => skipped.push(stretch),
+    let (rest, clean) = cleaner.finish();
+    for sample in rest {
+        laps.push(sample);
+    }
+    let (laps, skipped, free_legs_m, truth_duplicates) = laps.finish();
+    if options.strict {
+        let damage = read::Damage {
+            cut: stats.cut.clone(),
+            corrupt_chunks: stats.corrupt_chunks.clone(),
+        };
+        if !damage.is_empty() {
+            return Err(PipelineError::Damaged {
+                path: input.path.clone(),
+                problems: damage.describe(),
+            });
         }
     }
-    for window in pending {
-        measure(window, &truth, &mut laps, &mut skipped);
-    }
-    laps.sort_by_key(|l: &MeasuredLap| l.window.start_time_ns);
-    skipped.sort_by_key(|s| s.start_time_ns);
     Ok(InputResult {
         input: input.clone(),
         robot,
         summary,
         selection,
         stats,
+        clean_options,
+        clean,
+        truth_duplicates,
         laps,
         skipped,
+        free_legs_m,
     })
+}
+
+/// How the encoder stream of a robot is cleaned.
+pub fn clean_options(robot: &RobotParams, options: &CalibrateOptions) -> CleanOptions {
+    let nominal = OdometryParams::nominal(robot);
+    CleanOptions {
+        reorder_window_ns: (options.reorder_window_s * 1e9) as i64,
+        max_wheel_speed_mps: options.max_wheel_speed_mps,
+        ..CleanOptions::new(
+            nominal.left_m_per_tick.max(nominal.right_m_per_tick),
+            robot.counter_bits,
+        )
+    }
+}
+
+/// Finds the laps of one recording as its samples stream past, and
+/// measures each against the ground truth held around it.
+struct LapAssembler<'a> {
+    source: &'a Path,
+    bumps: bool,
+    nominal: OdometryParams,
+    segmenter: Segmenter,
+    free: Option<Segmenter>,
+    free_legs_m: Vec<f64>,
+    truth: GroundTruthTrack,
+    /// Laps found, waiting for the ground truth after their end.
+    pending: Vec<LapWindow>,
+    laps: Vec<MeasuredLap>,
+    skipped: Vec<Skipped>,
+}
+
+impl LapAssembler<'_> {
+    fn push(&mut self, sample: EncoderSample) {
+        self.segmenter.push(sample);
+        if let Some(free) = &mut self.free {
+            free.push(sample);
+            for found in free.drain() {
+                if let Found::Lap(lap) = found {
+                    self.free_legs_m.extend(lap.legs_m);
+                }
+            }
+        }
+        for found in self.segmenter.drain() {
+            match found {
+                Found::Lap(window) => self.pending.push(window),
+                Found::Skipped(stretch) => self.skipped.push(stretch),
+            }
+        }
+        let latest = self.truth.latest_ns().unwrap_or(i64::MIN);
+        let (ready, waiting): (Vec<_>, Vec<_>) =
+            self.pending.drain(..).partition(|w| latest > w.end_time_ns);
+        self.pending = waiting;
+        for window in ready {
+            self.measure(window);
+        }
+        let keep_from = self
+            .pending
+            .iter()
+            .map(|w| w.start_time_ns)
+            .chain(self.segmenter.earliest_pending_ns())
+            .min()
+            .unwrap_or(sample.time_ns);
+        self.truth.forget_before(keep_from);
+    }
+
+    fn measure(&mut self, window: LapWindow) {
+        match measure_lap(self.source, self.bumps, window, &self.truth, self.nominal) {
+            Ok(lap) => self.laps.push(lap),
+            Err(stretch) => self.skipped.push(stretch),
+        }
+    }
+
+    /// The laps and skipped stretches by start time, the free segmenter's
+    /// legs, and the ground-truth duplicates dropped.
+    fn finish(mut self) -> (Vec<MeasuredLap>, Vec<Skipped>, Vec<f64>, u64) {
+        let segmenter = std::mem::replace(
+            &mut self.segmenter,
+            Segmenter::new(self.nominal, None, LapOptions::default()),
+        );
+        for found in segmenter.finish() {
+            match found {
+                Found::Lap(window) => self.pending.push(window),
+                Found::Skipped(stretch) => self.skipped.push(stretch),
+            }
+        }
+        if let Some(free) = self.free.take() {
+            for found in free.finish() {
+                if let Found::Lap(lap) = found {
+                    self.free_legs_m.extend(lap.legs_m);
+                }
+            }
+        }
+        for window in std::mem::take(&mut self.pending) {
+            self.measure(window);
+        }
+        self.laps.sort_by_key(|l| l.window.start_time_ns);
+        self.skipped.sort_by_key(|s| s.start_time_ns);
+        (
+            self.laps,
+            self.skipped,
+            self.free_legs_m,
+            self.truth.duplicates,
+        )
+    }
 }
 
 fn measure_lap(
@@ -443,6 +560,20 @@ fn measure_lap(
         .standing_after(window.end_time_ns)
         .map_err(|r| skip(format!("at its end, {r}")))?;
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
+    // Ground truth that stands still while the encoders drive a square is
+    // the wrong channel, or a tracker that lost the robot.
+    let mean_leg_m = window.legs_m.iter().sum::<f64>() / 4.0;
+    let moved_m = truth
+        .samples
+        .iter()
+        .filter(|s| (window.start_time_ns..=window.end_time_ns).contains(&s.time_ns))
+        .map(|s| (s.pose_in_world.translation.vector - start_in_world.translation.vector).norm())
+        .fold(0.0, f64::max);
+    if moved_m < 0.1 * mean_leg_m {
+        return Err(skip(format!(
+            "the ground truth hardly moves ({moved_m:.3} m at most) while the odometry drives legs of {mean_leg_m:.3} m"
+        )));
+    }
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
     let truth_path = truth
@@ -486,6 +617,40 @@ pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibra
     combine(results)
 }
 
+/// A side length L that the odometry's legs contradict (laps are found
+/// without it, with legs far from it) is a parameter error.
+fn wrong_side(robot: &RobotParams, results: &[InputResult]) -> Result<()> {
+    let Some(side_m) = robot.square_side_m else {
+        return Ok(());
+    };
+    let mut legs: Vec<f64> = results
+        .iter()
+        .flat_map(|r| r.free_legs_m.iter().copied())
+        .collect();
+    legs.sort_by(f64::total_cmp);
+    let Some(&median) = legs.get(legs.len() / 2) else {
+        return Ok(());
+    };
+    let ratio = median / side_m;
+    if (0.5..=2.0).contains(&ratio) {
+        return Ok(());
+    }
+    Err(config::ConfigError::Invalid {
+        key: "square_side_m".to_string(),
+        value: side_m.to_string(),
+        origin: robot
+            .sources
+            .get("square_side_m")
+            .cloned()
+            .unwrap_or_else(|| "the robot parameters".to_string()),
+        reason: format!(
+            "the odometry drove squares with legs of {median:.3} m ({} legs), {ratio:.3} times L",
+            legs.len()
+        ),
+    }
+    .into())
+}
+
 /// Combines the laps of the recordings of one run into a calibration.
 pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     let first = results.first().expect("a run has at least one input");
@@ -517,12 +682,21 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         })
         .collect();
     for result in &results {
-        if let Some(cut) = &result.stats.cut {
+        let damage = read::Damage {
+            cut: result.stats.cut.clone(),
+            corrupt_chunks: result.stats.corrupt_chunks.clone(),
+        };
+        for problem in damage.describe() {
+            warnings.push(format!("{problem}; the laps before and after it are used"));
+        }
+        for problem in result.clean.describe() {
+            warnings.push(format!("{}: {problem}", result.input.path.display()));
+        }
+        if result.truth_duplicates > 0 {
             warnings.push(format!(
-                "{}: reading stopped at byte {}: {}; the laps before it are used",
+                "{}: {} ground-truth samples repeated the time of another and were dropped",
                 result.input.path.display(),
-                cut.offset,
-                cut.reason
+                result.truth_duplicates
             ));
         }
         if result.stats.skipped_joint_states > 0 {
@@ -581,6 +755,7 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     let (cw, ccw) = (systematic(Direction::Cw), systematic(Direction::Ccw));
     for (direction, errors) in [(Direction::Cw, &cw), (Direction::Ccw, &ccw)] {
         if errors.is_empty() {
+            wrong_side(&robot, &results)?;
             return Err(PipelineError::NoLaps {
                 direction,
                 inputs: inputs_label(),

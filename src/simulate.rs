@@ -658,6 +658,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
             square_side_m: Some(config.square_side_m),
             counter_bits: config.counter_bits,
             ros2: Default::default(),
+            sources: Default::default(),
         },
         truth,
         encoders,

@@ -73,6 +73,8 @@ pub struct SampleStats {
     pub bytes_read: u64,
     /// Set when a file is damaged or unfinished: where reading stopped.
     pub cut: Option<Cut>,
+    /// Chunks skipped because they were corrupt.
+    pub corrupt_chunks: Vec<Cut>,
     /// The world frame the ground truth is given in.
     pub ground_truth_frame: Option<String>,
 }
@@ -344,6 +346,7 @@ pub fn read_samples(
         })?;
         stats.bytes_read += end.bytes_read;
         stats.cut = stats.cut.take().or(end.cut);
+        stats.corrupt_chunks.extend(end.corrupt_chunks);
     }
     Ok(stats)
 }

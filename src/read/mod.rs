@@ -4,7 +4,7 @@
 //! (`metadata.yaml` and MCAP files, read in order as one recording). Out: a
 //! [`RecordingSummary`] (channels, metadata, attachments; what `umbmark info`
 //! prints), the [`Selection`] of the encoder and ground-truth channels, and a
-//! stream of [`Sample`]s from them. This is the only stage that knows MCAP
+//! stream of [`Sample`](crate::samples::Sample)s from them. This is the only stage that knows MCAP
 //! records and message encodings (protobuf, ROS 2 CDR) on the input side; it
 //! streams, never loading a whole file.
 
@@ -23,7 +23,7 @@ pub use select::{
     ChannelKind, SelectOptions, SelectedChannel, Selection, select_channels, select_role,
 };
 pub use summary::{
-    AttachmentSummary, ChannelSummary, ROSBAG2_METADATA, RecordingSummary, find_recordings,
+    AttachmentSummary, ChannelSummary, Damage, ROSBAG2_METADATA, RecordingSummary, find_recordings,
     for_each_record, recording_files, summarize,
 };
 
@@ -87,6 +87,9 @@ pub enum ReadError {
         /// The matching channels, as `topic (schema)`.
         candidates: Vec<String>,
     },
+    /// Reading was interrupted (Ctrl-C).
+    #[error("interrupted")]
+    Interrupted,
     /// A folder given as input holds no recording.
     #[error(
         "{path}: no recordings in this folder (looked for *.mcap files and rosbag2 folders with metadata.yaml)"

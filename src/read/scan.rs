@@ -1,19 +1,32 @@
 //! Record streaming under every reader in `read`: pulls an MCAP file through
-//! the `mcap` crate's sans-io linear reader, a buffer at a time, and hands each
-//! record (chunks decompressed) to a visitor.
+//! the `mcap` crate's sans-io linear reader, a buffer at a time, opens each
+//! chunk, and hands every record to a visitor. It gets everything it can out
+//! of a damaged file: a chunk that fails its CRC or does not decompress is
+//! skipped and reported with its offset and time range; a file cut short
+//! (the recorder died) gives every complete record, those of a chunk cut in
+//! the middle included, and says where the data ends and what was lost.
 //!
-//! In: a path. Out: parsed [`mcap::records::Record`]s, in file order, and how
-//! the file ended (complete, or cut off with the reason).
+//! In: a path. Out: parsed [`mcap::records::Record`]s, in file order, and
+//! how the file ended.
 
-use std::{fs::File, io::Read, path::Path};
+use std::{
+    fs::File,
+    io::{Read, Seek, SeekFrom},
+    path::Path,
+};
 
+use binrw::BinRead;
 use mcap::{
     McapError,
-    records::Record,
+    read::ChunkReader,
+    records::{ChunkHeader, Record, op},
     sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions},
 };
 
 use super::ReadError;
+
+/// Records larger than this are refused rather than buffered.
+const RECORD_LENGTH_LIMIT: usize = 1 << 32;
 
 /// Whether the visitor wants more records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,12 +37,15 @@ pub(crate) enum Flow {
     Stop,
 }
 
-/// Where a damaged recording stopped being readable.
+/// Where a damaged recording stopped being readable, or a part of it that
+/// could not be read.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct Cut {
-    /// Bytes of the file read before the problem was found.
+    /// The file.
+    pub file: std::path::PathBuf,
+    /// Byte offset of the record that could not be read.
     pub offset: u64,
-    /// What was wrong there.
+    /// What was wrong, and what was lost.
     pub reason: String,
 }
 
@@ -40,13 +56,22 @@ pub(crate) struct ScanEnd {
     pub bytes_read: u64,
     /// Set when the file ended early or held a record that could not be read.
     pub cut: Option<Cut>,
+    /// Chunks skipped because they were corrupt.
+    pub corrupt_chunks: Vec<Cut>,
+}
+
+fn time_range(header: &ChunkHeader) -> String {
+    format!(
+        "messages logged from {:.3} s to {:.3} s",
+        header.message_start_time as f64 * 1e-9,
+        header.message_end_time as f64 * 1e-9
+    )
 }
 
 /// Streams every record of the MCAP file at `path` to `visit`.
 ///
-/// A file that does not start with the MCAP magic is an error. A problem later
-/// in the file (truncation, a corrupt record) ends the scan and is returned in
-/// [`ScanEnd::cut`]: every record before it has been visited.
+/// A file that does not start with the MCAP magic is an error. Problems
+/// later in the file are reported in the returned [`ScanEnd`].
 pub(crate) fn scan_records<E: From<ReadError>>(
     path: &Path,
     mut visit: impl FnMut(Record<'_>) -> Result<Flow, E>,
@@ -57,22 +82,34 @@ pub(crate) fn scan_records<E: From<ReadError>>(
     };
     let mut file = File::open(path).map_err(io_error)?;
     let options = LinearReaderOptions::default()
-        .with_validate_chunk_crcs(true)
-        .with_record_length_limit(1 << 32);
+        .with_emit_chunks(true)
+        .with_record_length_limit(RECORD_LENGTH_LIMIT);
     let mut reader = LinearReader::new_with_options(options);
     let mut end = ScanEnd::default();
     let mut records_seen = 0_u64;
+    // Offset of the next top-level record: after the 8 magic bytes.
+    let mut offset = mcap::MAGIC.len() as u64;
+    let cut = |offset: u64, reason: String| Cut {
+        file: path.to_path_buf(),
+        offset,
+        reason,
+    };
     while let Some(event) = reader.next_event() {
+        if crate::interrupt::requested() {
+            return Err(ReadError::Interrupted.into());
+        }
         let event = match event {
             Ok(event) => event,
             Err(error) => {
                 if records_seen == 0 {
                     return Err(first_record_error(path, end.bytes_read, error).into());
                 }
-                end.cut = Some(Cut {
-                    offset: end.bytes_read,
-                    reason: describe(&error),
-                });
+                if matches!(error, McapError::UnexpectedEof) {
+                    let reason = recover_tail(&mut file, offset, &mut visit)?;
+                    end.cut = Some(cut(offset, reason));
+                } else {
+                    end.cut = Some(cut(offset, describe(&error)));
+                }
                 return Ok(end);
             }
         };
@@ -90,26 +127,98 @@ pub(crate) fn scan_records<E: From<ReadError>>(
             }
             LinearReadEvent::Record { opcode, data } => {
                 records_seen += 1;
+                let record_offset = offset;
+                offset += 9 + data.len() as u64;
                 let record = match mcap::parse_record(opcode, data) {
                     Ok(record) => record,
                     Err(error) => {
-                        end.cut = Some(Cut {
-                            offset: end.bytes_read,
-                            reason: format!(
-                                "record with opcode {opcode:#04x}: {}",
-                                describe(&error)
-                            ),
-                        });
+                        end.cut = Some(cut(
+                            record_offset,
+                            format!("record with opcode {opcode:#04x}: {}", describe(&error)),
+                        ));
                         return Ok(end);
                     }
                 };
-                if visit(record)? == Flow::Stop {
-                    return Ok(end);
+                let Record::Chunk { header, data } = record else {
+                    if visit(record)? == Flow::Stop {
+                        return Ok(end);
+                    }
+                    continue;
+                };
+                // A chunk's records are checked (CRC, decompression) before
+                // any is used: a corrupt chunk is skipped whole.
+                let range = time_range(&header);
+                let records: Result<Vec<Record<'_>>, McapError> =
+                    ChunkReader::new(header, &data).and_then(|r| r.collect());
+                match records {
+                    Ok(records) => {
+                        for record in records {
+                            if visit(record)? == Flow::Stop {
+                                return Ok(end);
+                            }
+                        }
+                    }
+                    Err(error) => end.corrupt_chunks.push(cut(
+                        record_offset,
+                        format!(
+                            "corrupt chunk skipped ({}); lost: {range}",
+                            describe(&error)
+                        ),
+                    )),
                 }
             }
         }
     }
     Ok(end)
+}
+
+/// The file ends inside the record at `offset`. When that record is a
+/// chunk, visits the complete records its partial data holds. Returns what
+/// happened, for the report.
+fn recover_tail<E: From<ReadError>>(
+    file: &mut File,
+    offset: u64,
+    visit: &mut impl FnMut(Record<'_>) -> Result<Flow, E>,
+) -> Result<String, E> {
+    let mut tail = Vec::new();
+    let read = file
+        .seek(SeekFrom::Start(offset))
+        .and_then(|_| file.take(RECORD_LENGTH_LIMIT as u64).read_to_end(&mut tail));
+    let unfinished = "the file ends in the middle of a record (an unfinished recording?)";
+    if read.is_err() || tail.len() < 9 || tail[0] != op::CHUNK {
+        return Ok(format!("{unfinished}; the data ends at byte {offset}"));
+    }
+    let mut body = std::io::Cursor::new(&tail[9..]);
+    let Ok(header) = ChunkHeader::read_le(&mut body) else {
+        return Ok(format!(
+            "{unfinished}: a chunk whose header is cut; the data ends at byte {offset}"
+        ));
+    };
+    let range = time_range(&header);
+    let start = 9 + body.position() as usize;
+    let mut recovered = 0_u64;
+    let mut last_log_time = None;
+    if let Ok(reader) = ChunkReader::new(header, &tail[start..]) {
+        for record in reader.map_while(Result::ok) {
+            if let Record::Message { header, .. } = &record {
+                recovered += 1;
+                last_log_time = Some(header.log_time);
+            }
+            if visit(record)? == Flow::Stop {
+                break;
+            }
+        }
+    }
+    let used = match last_log_time {
+        Some(t) => format!(
+            "{recovered} messages of it recovered, up to {:.3} s",
+            t as f64 * 1e-9
+        ),
+        None => "none of its messages could be recovered".to_string(),
+    };
+    Ok(format!(
+        "{unfinished}: the last chunk (at byte {offset}, {range}) is cut short; {used}; what followed was lost"
+    ))
 }
 
 fn first_record_error(path: &Path, bytes_read: u64, error: McapError) -> ReadError {
@@ -137,7 +246,7 @@ fn first_record_error(path: &Path, bytes_read: u64, error: McapError) -> ReadErr
 fn describe(error: &McapError) -> String {
     match error {
         McapError::UnexpectedEof => {
-            "the file ends in the middle of a record (unfinished recording?)".into()
+            "the file ends in the middle of a record (an unfinished recording?)".into()
         }
         McapError::UnexpectedEoc => "a chunk ends in the middle of a record".into(),
         other => other.to_string(),

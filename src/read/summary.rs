@@ -114,6 +114,8 @@ pub struct RecordingSummary {
     pub bytes_read: u64,
     /// Set when a file is damaged or unfinished: where reading stopped.
     pub cut: Option<Cut>,
+    /// Chunks skipped because they were corrupt.
+    pub corrupt_chunks: Vec<Cut>,
 }
 
 impl RecordingSummary {
@@ -192,20 +194,47 @@ pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(found)
 }
 
+/// What a damaged recording could not give: where a file stopped being
+/// readable, and the corrupt chunks skipped.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Damage {
+    /// The first cut.
+    pub cut: Option<Cut>,
+    /// The corrupt chunks.
+    pub corrupt_chunks: Vec<Cut>,
+}
+
+impl Damage {
+    /// Whether nothing was lost.
+    pub fn is_empty(&self) -> bool {
+        self.cut.is_none() && self.corrupt_chunks.is_empty()
+    }
+
+    /// One line per problem.
+    pub fn describe(&self) -> Vec<String> {
+        self.cut
+            .iter()
+            .chain(&self.corrupt_chunks)
+            .map(|c| format!("{} at byte {}: {}", c.file.display(), c.offset, c.reason))
+            .collect()
+    }
+}
+
 /// Streams every record of every file of the recording, chunks opened, to
-/// `visit` with the file's index: for copying a recording. Returns where a
-/// damaged file stopped being readable (the files after it are still read).
+/// `visit` with the file's index: for copying a recording. Returns what a
+/// damaged file could not give (the files after it are still read).
 pub fn for_each_record<E: From<ReadError>>(
     path: &Path,
     mut visit: impl FnMut(usize, Record<'_>) -> std::result::Result<(), E>,
-) -> std::result::Result<Option<Cut>, E> {
+) -> std::result::Result<Damage, E> {
     let (files, _) = recording_files(path)?;
-    let mut first_cut = None;
+    let mut damage = Damage::default();
     for (index, file) in files.iter().enumerate() {
         let end = scan_records(file, |record| visit(index, record).map(|()| Flow::Continue))?;
-        first_cut = first_cut.or(end.cut);
+        damage.cut = damage.cut.take().or(end.cut);
+        damage.corrupt_chunks.extend(end.corrupt_chunks);
     }
-    Ok(first_cut)
+    Ok(damage)
 }
 
 /// Reads the whole recording once and says what it holds.
@@ -225,6 +254,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         end_time_ns: None,
         bytes_read: 0,
         cut: None,
+        corrupt_chunks: Vec::new(),
     };
     // Channels are one across files when topic, schema and encodings agree.
     type Content = (String, String, String, String);
@@ -296,6 +326,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         })?;
         summary.bytes_read += end.bytes_read;
         summary.cut = summary.cut.take().or(end.cut);
+        summary.corrupt_chunks.extend(end.corrupt_chunks);
     }
     Ok(summary)
 }

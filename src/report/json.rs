@@ -72,6 +72,7 @@ impl RobotReport {
             square_side_m: Some(self.square_side_m),
             counter_bits: self.counter_bits,
             ros2: self.ros2.clone(),
+            sources: Default::default(),
         }
     }
 }
