@@ -61,6 +61,11 @@ fn main() -> ExitCode {
         (false, 1) => log::LevelFilter::Info,
         (false, _) => log::LevelFilter::Debug,
     };
+    // Ctrl-C asks the readers to stop; outputs being written are dropped with
+    // their temporary files, so none is left half-written.
+    if let Err(error) = ctrlc::set_handler(umbmark::interrupt::request) {
+        log::warn!("cannot install the Ctrl-C handler: {error}");
+    }
     env_logger::Builder::new()
         .filter_level(level)
         .format_timestamp(None)
@@ -182,6 +187,9 @@ fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
             ),
             _ => stdout.write_all(result.text.as_bytes())?,
         }
+    }
+    if umbmark::interrupt::requested() {
+        anyhow::bail!("interrupted: no summary written");
     }
     batch::write_summary(&results, &args.out)?;
     writeln!(stdout, "summary: {}", args.out.join("summary.md").display())?;

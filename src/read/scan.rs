@@ -18,7 +18,6 @@ use std::{
 use binrw::BinRead;
 use mcap::{
     McapError,
-    read::ChunkReader,
     records::{ChunkHeader, Record, op},
     sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions},
 };
@@ -27,6 +26,98 @@ use super::ReadError;
 
 /// Records larger than this are refused rather than buffered.
 const RECORD_LENGTH_LIMIT: usize = 1 << 32;
+/// Chunks that declare more uncompressed data than this are corrupt (a
+/// damaged size field must not make the reader reserve exabytes).
+const CHUNK_UNCOMPRESSED_LIMIT: u64 = 1 << 30;
+
+/// The records of a chunk, decompressed and checked (CRC), all or none;
+/// for a `partial` chunk (the file ends inside it), every complete record.
+/// Every length is bounded by the chunk's declared uncompressed size, which
+/// is itself bounded, so a damaged size field cannot make the reader
+/// reserve exabytes.
+fn chunk_records(
+    header: &ChunkHeader,
+    data: &[u8],
+    partial: bool,
+) -> Result<Vec<Record<'static>>, String> {
+    if header.uncompressed_size > CHUNK_UNCOMPRESSED_LIMIT {
+        return Err(format!(
+            "the chunk declares {} uncompressed bytes",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    let compressed = if partial {
+        data
+    } else {
+        let length = usize::try_from(header.compressed_size).unwrap_or(usize::MAX);
+        data.get(..length).ok_or_else(|| {
+            format!(
+                "the chunk declares {} compressed bytes but holds {}",
+                header.compressed_size,
+                data.len()
+            )
+        })?
+    };
+    let mut records_bytes = Vec::with_capacity(size);
+    let decompressed = match header.compression.as_str() {
+        "" => {
+            records_bytes.extend_from_slice(&compressed[..compressed.len().min(size)]);
+            Ok(())
+        }
+        "zstd" => zstd::stream::read::Decoder::new(compressed)
+            .and_then(|d| d.take(size as u64).read_to_end(&mut records_bytes))
+            .map(drop),
+        "lz4" => lz4::Decoder::new(compressed)
+            .and_then(|d| d.take(size as u64).read_to_end(&mut records_bytes))
+            .map(drop),
+        other => return Err(format!("unsupported chunk compression {other:?}")),
+    };
+    if !partial {
+        decompressed.map_err(|e| format!("{} decompression failed: {e}", header.compression))?;
+        if records_bytes.len() != size {
+            return Err(format!(
+                "the chunk holds {} of its {size} uncompressed bytes",
+                records_bytes.len()
+            ));
+        }
+        let crc = crc32fast::hash(&records_bytes);
+        if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
+            return Err(format!(
+                "chunk CRC failed (expected {:08X}, got {crc:08X})",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    // The chunk's records, framed as MCAP records: parsed by the crate's reader.
+    let options = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_record_length_limit(records_bytes.len());
+    let mut reader = LinearReader::new_with_options(options);
+    let mut input = records_bytes.as_slice();
+    let mut records = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.min(input.len());
+                reader.insert(n).copy_from_slice(&input[..n]);
+                reader.notify_read(n);
+                input = &input[n..];
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                match mcap::parse_record(opcode, data) {
+                    Ok(record) => records.push(record.into_owned()),
+                    Err(error) if !partial => return Err(describe(&error)),
+                    Err(_) => break,
+                }
+            }
+            Err(_) if partial => break,
+            Err(error) => return Err(describe(&error)),
+        }
+    }
+    Ok(records)
+}
 
 /// Whether the visitor wants more records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -148,9 +239,7 @@ pub(crate) fn scan_records<E: From<ReadError>>(
                 // A chunk's records are checked (CRC, decompression) before
                 // any is used: a corrupt chunk is skipped whole.
                 let range = time_range(&header);
-                let records: Result<Vec<Record<'_>>, McapError> =
-                    ChunkReader::new(header, &data).and_then(|r| r.collect());
-                match records {
+                match chunk_records(&header, &data, false) {
                     Ok(records) => {
                         for record in records {
                             if visit(record)? == Flow::Stop {
@@ -160,10 +249,7 @@ pub(crate) fn scan_records<E: From<ReadError>>(
                     }
                     Err(error) => end.corrupt_chunks.push(cut(
                         record_offset,
-                        format!(
-                            "corrupt chunk skipped ({}); lost: {range}",
-                            describe(&error)
-                        ),
+                        format!("corrupt chunk skipped ({error}); lost: {range}"),
                     )),
                 }
             }
@@ -198,8 +284,8 @@ fn recover_tail<E: From<ReadError>>(
     let start = 9 + body.position() as usize;
     let mut recovered = 0_u64;
     let mut last_log_time = None;
-    if let Ok(reader) = ChunkReader::new(header, &tail[start..]) {
-        for record in reader.map_while(Result::ok) {
+    if let Ok(records) = chunk_records(&header, &tail[start..], true) {
+        for record in records {
             if let Record::Message { header, .. } = &record {
                 recovered += 1;
                 last_log_time = Some(header.log_time);
