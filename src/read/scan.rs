@@ -172,9 +172,14 @@ pub(crate) fn scan_records<E: From<ReadError>>(
         source,
     };
     let mut file = File::open(path).map_err(io_error)?;
+    // No record is longer than the file: a damaged length field must not
+    // make the reader reserve more.
+    let file_len = file.metadata().map_err(io_error)?.len();
     let options = LinearReaderOptions::default()
         .with_emit_chunks(true)
-        .with_record_length_limit(RECORD_LENGTH_LIMIT);
+        .with_record_length_limit(
+            RECORD_LENGTH_LIMIT.min(usize::try_from(file_len).unwrap_or(usize::MAX)),
+        );
     let mut reader = LinearReader::new_with_options(options);
     let mut end = ScanEnd::default();
     let mut records_seen = 0_u64;
