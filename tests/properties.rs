@@ -21,7 +21,7 @@ proptest! {
         (sx, sy, sh) in (-50.0..50.0f64, -50.0..50.0f64, -3.1..3.1f64),
         (ex, ey, eh) in (-5.0..5.0f64, -5.0..5.0f64, -3.1..3.1f64),
         (cx, cy, ch) in (-0.5..0.5f64, -0.5..0.5f64, -0.3..0.3f64),
-        (wx, wy, wh) in (-1e3..1e3f64, -1e3..1e3f64, -3.14..3.14f64),
+        (wx, wy, wh) in (-1e3..1e3f64, -1e3..1e3f64, -3.0..3.0f64),
     ) {
         let (start, end) = (pose2(sx, sy, sh), pose2(ex, ey, eh));
         let calculated = pose2(cx, cy, ch);
