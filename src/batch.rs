@@ -161,28 +161,17 @@ fn write_outputs(
     let nominal = OdometryParams::nominal(&calibration.robot);
     let corrected = calibration.corrected_params();
     // Each lap in its own start frame, so that all laps overlay one square.
-    let paths: Vec<plots::LapPaths> = calibration
-        .laps
-        .iter()
-        .map(|lap| {
-            let lap_from_world = lap.start_in_world.inverse();
-            let in_lap = |params| {
-                xy(&lap_path(params, lap)
-                    .iter()
-                    .map(|p| lap_from_world * p)
-                    .collect::<Vec<_>>())
-            };
-            plots::LapPaths {
-                truth: xy(&lap
-                    .truth_path
-                    .iter()
-                    .map(|s| lap_from_world * s.pose_in_world)
-                    .collect::<Vec<_>>()),
-                raw: in_lap(nominal),
-                corrected: in_lap(corrected),
-            }
-        })
-        .collect();
+    let mut paths = Vec::new();
+    for lap in &calibration.laps {
+        let lap_from_world = lap.start_in_world.inverse();
+        let in_lap =
+            |poses: Vec<Pose2>| xy(&poses.iter().map(|p| lap_from_world * p).collect::<Vec<_>>());
+        paths.push(plots::LapPaths {
+            truth: in_lap(lap.truth_path()?.iter().map(|s| s.pose_in_world).collect()),
+            raw: in_lap(lap_path(nominal, lap)?),
+            corrected: in_lap(lap_path(corrected, lap)?),
+        });
+    }
     let figures = [
         (
             "return-errors.svg",

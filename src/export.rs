@@ -383,13 +383,9 @@ pub fn write_calibrated(
 
     let mut messages = Vec::new();
     for (index, lap) in &laps {
-        let scene = render::lap_entity(
-            index + 1,
-            lap,
-            &lap_path(nominal, lap),
-            &lap_path(corrected, lap),
-            &frame_id,
-        );
+        let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
+        let (raw, corrected) = (lap_path(nominal, lap)?, lap_path(corrected, lap)?);
+        let scene = render::lap_entity(index + 1, lap, [&truth, &raw, &corrected], &frame_id);
         messages.push(Pending {
             log_time_ns: log_time(lap.window.end_time_ns),
             channel: 0,
@@ -460,7 +456,7 @@ pub fn write_corrected(
     all_inputs: &[PathBuf],
     options: ExportOptions,
 ) -> Result<(PathBuf, read::Damage)> {
-    let summary = read::summarize(input)?;
+    let summary = read::quick_summary(input)?;
     let encoders = read::select_role(
         &summary,
         read::Role::WheelEncoder,
@@ -468,7 +464,7 @@ pub fn write_corrected(
     )?;
     let decode = robot.decode_options();
     let (start, frame_id) = match read::select_channels(&summary, select) {
-        Ok(selection) => first_pose(input, &selection, &decode)?,
+        Ok(selection) => first_pose(&summary, &selection, &decode)?,
         Err(_) => (Pose2::identity(), "odom".to_string()),
     };
     let mut robot = robot.clone();
@@ -514,12 +510,12 @@ pub fn write_corrected(
 
 /// The first ground-truth pose of a recording and its frame.
 fn first_pose(
-    input: &Path,
+    summary: &read::RecordingSummary,
     selection: &read::Selection,
     decode: &DecodeOptions,
 ) -> Result<(Pose2, String)> {
     let mut first = None;
-    let stats = read::read_samples(input, selection, decode, |sample| {
+    let stats = read::read_samples(summary, selection, decode, |sample| {
         if let (None, Sample::Pose(pose)) = (&first, sample) {
             first = Some(pose.pose_in_world);
         }

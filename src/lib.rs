@@ -37,6 +37,7 @@ pub mod read;
 pub mod report;
 pub mod samples;
 pub mod simulate;
+pub mod spill;
 pub mod umbmark;
 pub mod write;
 

@@ -9,6 +9,7 @@
 use std::{
     collections::VecDeque,
     path::{Path, PathBuf},
+    sync::Arc,
 };
 
 use rayon::prelude::*;
@@ -21,6 +22,7 @@ use crate::{
     odometry::{DeadReckoner, OdometryParams, integrate},
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{EncoderSample, PoseSample, Sample},
+    spill::{Spill, Spilled},
     umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
 };
 
@@ -55,6 +57,9 @@ pub enum PipelineError {
         /// What else went wrong on the way (skipped messages, a cut file).
         notes: Vec<String>,
     },
+    /// The scratch file of the laps failed.
+    #[error("cannot use the temporary file that holds the laps: {0}")]
+    Spill(std::io::Error),
     /// A figure could not be drawn.
     #[error("{reason}")]
     Render {
@@ -162,8 +167,20 @@ pub struct MeasuredLap {
     pub error: ReturnError,
     /// Return error with the corrected parameters.
     pub error_after: Option<ReturnError>,
+    /// The lap's encoder samples and ground truth, kept on disk.
+    pub data: Spilled,
+}
+
+impl MeasuredLap {
+    /// The lap's encoder samples, from its start to its end.
+    pub fn encoders(&self) -> Result<Vec<EncoderSample>> {
+        self.data.encoders().map_err(PipelineError::Spill)
+    }
+
     /// The ground-truth samples from the lap's start to its end.
-    pub truth_path: Vec<PoseSample>,
+    pub fn truth_path(&self) -> Result<Vec<PoseSample>> {
+        self.data.truth().map_err(PipelineError::Spill)
+    }
 }
 
 /// A skipped stretch and the recording it is in.
@@ -366,7 +383,7 @@ pub fn return_error(
 /// Reads one recording: finds its laps and measures their return errors
 /// against the ground truth, streaming.
 pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputResult> {
-    let summary = read::summarize(&input.path)?;
+    let summary = read::quick_summary(&input.path)?;
     let selection = read::select_channels(&summary, &options.select)?;
     let robot = robot_params(
         &summary,
@@ -377,6 +394,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     let nominal = OdometryParams::nominal(&robot);
     let mut laps = LapAssembler {
         source: &input.path,
+        spill: Spill::new().map_err(PipelineError::Spill)?,
         bumps,
         nominal,
         segmenter: Segmenter::new(nominal, robot.square_side_m, options.laps),
@@ -397,7 +415,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     let clean_options = clean_options(&robot, options);
     let mut cleaner = EncoderCleaner::new(clean_options);
     let decode = robot.decode_options();
-    let stats = read::read_samples(&input.path, &selection, &decode, |sample| match sample {
+    let stats = read::read_samples(&summary, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => laps.truth.push(pose),
         Sample::Encoder(encoder) => {
             for sample in cleaner.push(encoder) {
@@ -454,6 +472,7 @@ pub fn clean_options(robot: &RobotParams, options: &CalibrateOptions) -> CleanOp
 /// measures each against the ground truth held around it.
 struct LapAssembler<'a> {
     source: &'a Path,
+    spill: Arc<Spill>,
     bumps: bool,
     nominal: OdometryParams,
     segmenter: Segmenter,
@@ -501,7 +520,14 @@ impl LapAssembler<'_> {
     }
 
     fn measure(&mut self, window: LapWindow) {
-        match measure_lap(self.source, self.bumps, window, &self.truth, self.nominal) {
+        match measure_lap(
+            self.source,
+            self.bumps,
+            window,
+            &self.truth,
+            self.nominal,
+            &self.spill,
+        ) {
             Ok(lap) => self.laps.push(lap),
             Err(stretch) => self.skipped.push(stretch),
         }
@@ -547,6 +573,7 @@ fn measure_lap(
     window: LapWindow,
     truth: &GroundTruthTrack,
     nominal: OdometryParams,
+    spill: &Arc<Spill>,
 ) -> std::result::Result<MeasuredLap, Skipped> {
     let skip = |reason: String| Skipped {
         start_time_ns: window.start_time_ns,
@@ -576,12 +603,17 @@ fn measure_lap(
     }
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
-    let truth_path = truth
+    let truth_path: Vec<PoseSample> = truth
         .samples
         .iter()
         .filter(|s| (window.start_time_ns..=window.end_time_ns).contains(&s.time_ns))
         .copied()
         .collect();
+    let data = spill
+        .put(&window.encoders, &truth_path)
+        .map_err(|e| skip(format!("cannot keep its samples: {e}")))?;
+    let mut window = window;
+    window.encoders = Vec::new();
     Ok(MeasuredLap {
         source: source.to_path_buf(),
         bumps,
@@ -591,21 +623,21 @@ fn measure_lap(
         absolute_in_lap,
         error,
         error_after: None,
-        truth_path,
+        data,
     })
 }
 
 /// The dead-reckoned path of a lap from its true start.
-pub fn lap_path(params: OdometryParams, lap: &MeasuredLap) -> Vec<Pose2> {
+pub fn lap_path(params: OdometryParams, lap: &MeasuredLap) -> Result<Vec<Pose2>> {
     let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
-    lap.window
-        .encoders
+    Ok(lap
+        .encoders()?
         .iter()
         .map(|s| {
             reckoner.update(s);
             reckoner.pose()
         })
-        .collect()
+        .collect())
 }
 
 /// Calibrates from the laps of `inputs` (one run).
@@ -784,10 +816,11 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         correction.c_r,
         correction.wheelbase_m,
     );
-    laps.par_iter_mut().for_each(|lap| {
-        let (calculated, turn) = integrate(corrected, &lap.window.encoders);
+    laps.par_iter_mut().try_for_each(|lap| -> Result<()> {
+        let (calculated, turn) = integrate(corrected, &lap.encoders()?);
         lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
-    });
+        Ok(())
+    })?;
     let after = |direction| {
         laps.iter()
             .filter(|l| !l.bumps && l.window.direction == direction)

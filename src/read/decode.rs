@@ -14,9 +14,9 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use super::{
     ReadError, Result, protobuf,
     ros2::{self, JointState, Odometry, PoseStamped, TfMessage},
-    scan::{Cut, Flow, scan_records},
+    scan::{Cut, Flow, scan_records_skipping},
     select::{ChannelKind, SelectedChannel, Selection},
-    summary::recording_files,
+    summary::RecordingSummary,
 };
 use crate::{
     math::planar_from_3d,
@@ -267,13 +267,12 @@ impl SampleDecoder {
 /// Messages on other channels are not decoded. A message on a selected
 /// channel that cannot be used is skipped and counted in the stats.
 pub fn read_samples(
-    path: &Path,
+    recording: &RecordingSummary,
     selection: &Selection,
     options: &DecodeOptions,
     mut on_sample: impl FnMut(Sample),
 ) -> Result<SampleStats> {
-    let (files, _) = recording_files(path)?;
-    let mut decoder = SampleDecoder::new(path, options.clone());
+    let mut decoder = SampleDecoder::new(&recording.path, options.clone());
     let mut stats = SampleStats {
         ground_truth_frame: (selection.ground_truth.kind == ChannelKind::TfMessage)
             .then(|| options.tf_parent_frame.clone()),
@@ -286,11 +285,21 @@ pub fn read_samples(
     .into_iter()
     .chain(selection.static_transforms.iter().map(|c| (c, true)))
     .collect();
-    for file in &files {
+    for (index, file) in recording.files.iter().enumerate() {
+        // Chunks whose index lists none of the wanted topics are not opened.
+        let empty = std::collections::BTreeMap::new();
+        let chunk_topics = recording.chunk_topics.get(index).unwrap_or(&empty);
+        let skip = |offset: u64| {
+            chunk_topics.get(&offset).is_some_and(|topics| {
+                !topics
+                    .iter()
+                    .any(|t| wanted.iter().any(|(s, _)| &s.topic == t))
+            })
+        };
         // Channel ids are per file: match them by topic and schema as they come.
         let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
         let mut channels: HashMap<u16, (&SelectedChannel, bool)> = HashMap::new();
-        let end = scan_records(file, |record| {
+        let end = scan_records_skipping(file, skip, |record| {
             match record {
                 mcap::records::Record::Schema { header, .. } => {
                     schemas.insert(header.id, (header.name, header.encoding));

@@ -24,7 +24,7 @@ pub use select::{
 };
 pub use summary::{
     AttachmentSummary, ChannelSummary, Damage, ROSBAG2_METADATA, RecordingSummary, find_recordings,
-    for_each_record, recording_files, summarize,
+    for_each_record, quick_summary, recording_files, summarize,
 };
 
 /// Schema name of the wheel-encoder messages of umbmark's input contract.

@@ -165,6 +165,16 @@ fn time_range(header: &ChunkHeader) -> String {
 /// later in the file are reported in the returned [`ScanEnd`].
 pub(crate) fn scan_records<E: From<ReadError>>(
     path: &Path,
+    visit: impl FnMut(Record<'_>) -> Result<Flow, E>,
+) -> Result<ScanEnd, E> {
+    scan_records_skipping(path, |_| false, visit)
+}
+
+/// [`scan_records`], not opening the chunks at the offsets `skip` names (the
+/// file's index says they hold nothing the caller wants).
+pub(crate) fn scan_records_skipping<E: From<ReadError>>(
+    path: &Path,
+    skip: impl Fn(u64) -> bool,
     mut visit: impl FnMut(Record<'_>) -> Result<Flow, E>,
 ) -> Result<ScanEnd, E> {
     let io_error = |source| ReadError::Io {
@@ -241,6 +251,9 @@ pub(crate) fn scan_records<E: From<ReadError>>(
                     }
                     continue;
                 };
+                if skip(record_offset) {
+                    continue;
+                }
                 // A chunk's records are checked (CRC, decompression) before
                 // any is used: a corrupt chunk is skipped whole.
                 let range = time_range(&header);

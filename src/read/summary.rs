@@ -116,6 +116,10 @@ pub struct RecordingSummary {
     pub cut: Option<Cut>,
     /// Chunks skipped because they were corrupt.
     pub corrupt_chunks: Vec<Cut>,
+    /// Per file, from its summary section: the topics of each chunk, by the
+    /// chunk's offset (empty when the file has no usable index).
+    #[serde(skip)]
+    pub chunk_topics: Vec<BTreeMap<u64, Vec<String>>>,
 }
 
 impl RecordingSummary {
@@ -255,6 +259,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         bytes_read: 0,
         cut: None,
         corrupt_chunks: Vec::new(),
+        chunk_topics: vec![BTreeMap::new(); files.len()],
     };
     // Channels are one across files when topic, schema and encodings agree.
     type Content = (String, String, String, String);
@@ -327,6 +332,167 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
         summary.bytes_read += end.bytes_read;
         summary.cut = summary.cut.take().or(end.cut);
         summary.corrupt_chunks.extend(end.corrupt_chunks);
+    }
+    Ok(summary)
+}
+
+/// What a file's summary section says, when it has one that lists its
+/// schemas and channels.
+struct IndexedFile {
+    summary: mcap::Summary,
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+}
+
+/// Reads the summary section of `file` (seeking; nothing else is read) and
+/// the metadata records it indexes.
+fn read_indexed(file: &Path) -> Option<IndexedFile> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read, Seek, SeekFrom};
+    let mut handle = std::fs::File::open(file).ok()?;
+    let size = handle.metadata().ok()?.len();
+    let options = SummaryReaderOptions::default()
+        .with_file_size(size)
+        .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX));
+    let mut reader = SummaryReader::new_with_options(options);
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let read = handle.read(reader.insert(need)).ok()?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = handle.seek(to).ok()?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    let summary = reader.finish()?;
+    // Without statistics or channels the summary cannot stand in for a pass.
+    let stats = summary.stats.as_ref()?;
+    if summary.channels.len() as u32 != stats.channel_count {
+        return None;
+    }
+    let mut metadata = Vec::new();
+    let mut indexes = summary.metadata_indexes.clone();
+    indexes.sort_by_key(|m| m.offset);
+    for index in &indexes {
+        let length = usize::try_from(index.length)
+            .ok()
+            .filter(|&l| l as u64 <= size)?;
+        let mut record = vec![0; length];
+        handle.seek(SeekFrom::Start(index.offset)).ok()?;
+        handle.read_exact(&mut record).ok()?;
+        let (opcode, body) = (record[0], record.get(9..)?);
+        match mcap::parse_record(opcode, body).ok()? {
+            Record::Metadata(m) => metadata.push((m.name, m.metadata)),
+            _ => return None,
+        }
+    }
+    if metadata.len() as u32 != stats.metadata_count {
+        return None;
+    }
+    Some(IndexedFile { summary, metadata })
+}
+
+/// What a recording holds, from the summary sections of its files when they
+/// have them (a few seeks), else from a pass over the recording. Per-channel
+/// log-time spans are not known from a summary; `umbmark info` uses
+/// [`summarize`].
+pub fn quick_summary(path: &Path) -> Result<RecordingSummary> {
+    let (files, bag) = recording_files(path)?;
+    let indexed: Option<Vec<IndexedFile>> = files.iter().map(|f| read_indexed(f)).collect();
+    let Some(indexed) = indexed else {
+        return summarize(path);
+    };
+    let mut summary = RecordingSummary {
+        path: path.to_path_buf(),
+        files: files.clone(),
+        bag,
+        profile: String::new(),
+        library: String::new(),
+        channels: Vec::new(),
+        metadata: Vec::new(),
+        attachments: Vec::new(),
+        message_count: 0,
+        start_time_ns: None,
+        end_time_ns: None,
+        bytes_read: 0,
+        cut: None,
+        corrupt_chunks: Vec::new(),
+        chunk_topics: Vec::new(),
+    };
+    type Content = (String, String, String, String);
+    let mut by_content: HashMap<Content, usize> = HashMap::new();
+    for file in indexed {
+        let stats = file.summary.stats.clone().unwrap_or_default();
+        if stats.message_count > 0 {
+            summary.message_count += stats.message_count;
+            let (a, b) = (stats.message_start_time, stats.message_end_time);
+            summary.start_time_ns = Some(summary.start_time_ns.map_or(a, |s| s.min(a)));
+            summary.end_time_ns = Some(summary.end_time_ns.map_or(b, |e| e.max(b)));
+        }
+        let mut ids: Vec<_> = file.summary.channels.keys().copied().collect();
+        ids.sort_unstable();
+        for id in ids {
+            let channel = &file.summary.channels[&id];
+            let (schema_name, schema_encoding) = channel
+                .schema
+                .as_ref()
+                .map(|s| (s.name.clone(), s.encoding.clone()))
+                .unwrap_or_default();
+            let content = (
+                channel.topic.clone(),
+                schema_name.clone(),
+                schema_encoding.clone(),
+                channel.message_encoding.clone(),
+            );
+            let count = stats.channel_message_counts.get(&id).copied().unwrap_or(0);
+            let at = *by_content.entry(content).or_insert_with(|| {
+                summary.channels.push(ChannelSummary {
+                    id,
+                    topic: channel.topic.clone(),
+                    schema_name,
+                    schema_encoding,
+                    message_encoding: channel.message_encoding.clone(),
+                    message_count: 0,
+                    first_log_time_ns: None,
+                    last_log_time_ns: None,
+                });
+                summary.channels.len() - 1
+            });
+            summary.channels[at].message_count += count;
+        }
+        let topic_of = |id: &u16| file.summary.channels.get(id).map(|c| c.topic.clone());
+        summary.chunk_topics.push(
+            file.summary
+                .chunk_indexes
+                .iter()
+                .filter(|c| !c.message_index_offsets.is_empty())
+                .map(|c| {
+                    (
+                        c.chunk_start_offset,
+                        c.message_index_offsets
+                            .keys()
+                            .filter_map(topic_of)
+                            .collect(),
+                    )
+                })
+                .collect(),
+        );
+        summary.metadata.extend(file.metadata);
+        summary
+            .attachments
+            .extend(
+                file.summary
+                    .attachment_indexes
+                    .iter()
+                    .map(|a| AttachmentSummary {
+                        name: a.name.clone(),
+                        media_type: a.media_type.clone(),
+                        size_bytes: a.data_size,
+                        log_time_ns: a.log_time,
+                    }),
+            );
     }
     Ok(summary)
 }

@@ -117,11 +117,9 @@ fn end(path: &[Pose2]) -> Point2<f64> {
 pub fn lap_entity(
     index: usize,
     lap: &MeasuredLap,
-    raw_path: &[Pose2],
-    corrected_path: &[Pose2],
+    [truth, raw_path, corrected_path]: [&[Pose2]; 3],
     frame_id: &str,
 ) -> SceneUpdate {
-    let truth: Vec<Pose2> = lap.truth_path.iter().map(|s| s.pose_in_world).collect();
     let start: Point2<f64> = lap.start_in_world.translation.vector.into();
     let error_mm = lap.error.x_m.hypot(lap.error.y_m) * 1e3;
     let after_mm = lap
@@ -137,7 +135,7 @@ pub fn lap_entity(
             frame_locked: false,
             metadata: Vec::new(),
             lines: vec![
-                line(&truth, TRUTH_COLOR),
+                line(truth, TRUTH_COLOR),
                 line(raw_path, RAW_COLOR),
                 line(corrected_path, CORRECTED_COLOR),
             ],
