@@ -258,6 +258,8 @@ fn run(binary: &Path, args: &[&str], threads: Option<usize>) -> (Duration, f64) 
         command.env("RAYON_NUM_THREADS", threads.to_string());
     }
     let started = Instant::now();
+    // Reaped by wait4 below, which also gives its peak memory.
+    #[allow(clippy::zombie_processes)]
     let child = command.spawn().unwrap();
     let mut status = 0;
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
