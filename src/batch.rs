@@ -80,6 +80,8 @@ pub struct RunRow {
     pub e_max_syst_m: Option<f64>,
     /// `E_max,syst` after correction, m.
     pub e_max_syst_after_m: Option<f64>,
+    /// `E_max,syst` after correction by leave-one-out, m.
+    pub e_max_syst_after_loo_m: Option<f64>,
     /// `E_d`.
     pub e_d: Option<f64>,
     /// `E_b`.
@@ -237,6 +239,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             laps_ccw: 0,
             e_max_syst_m: None,
             e_max_syst_after_m: None,
+            e_max_syst_after_loo_m: None,
             e_d: None,
             e_b: None,
             report: None,
@@ -276,6 +279,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             laps_ccw: laps_in(&calibration, Direction::Ccw),
             e_max_syst_m: Some(calibration.figures.e_max_syst_m),
             e_max_syst_after_m: Some(calibration.figures_after.e_max_syst_m),
+            e_max_syst_after_loo_m: calibration.figures_loo.map(|f| f.e_max_syst_m),
             e_d: Some(calibration.figures.e_d),
             e_b: Some(calibration.figures.e_b),
             report: Some(report_path),

@@ -79,6 +79,14 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
             after,
         );
     }
+    if let Some(loo) = row.e_max_syst_after_loo_m {
+        at_most(
+            "max_e_max_syst_after_loo_m",
+            "E_max,syst after correction, leave-one-out (m)",
+            thresholds.max_e_max_syst_after_loo_m,
+            loo,
+        );
+    }
     if let Some(e_d) = row.e_d {
         at_most(
             "max_ed_deviation",
@@ -138,6 +146,7 @@ mod tests {
             laps_ccw: 4,
             e_max_syst_m: Some(0.3),
             e_max_syst_after_m: Some(0.02),
+            e_max_syst_after_loo_m: Some(0.03),
             e_d: Some(1.001),
             e_b: Some(0.99),
             report: None,

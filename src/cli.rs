@@ -153,6 +153,9 @@ pub struct CheckArgs {
     /// Largest E_max,syst after correction, m.
     #[arg(long, value_name = "M", value_parser = non_negative_f64)]
     pub max_e_max_syst_after_m: Option<f64>,
+    /// Largest E_max,syst after correction by leave-one-out, m.
+    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
+    pub max_e_max_syst_after_loo_m: Option<f64>,
     /// Largest |E_d - 1|.
     #[arg(long, value_name = "X", value_parser = non_negative_f64)]
     pub max_ed_deviation: Option<f64>,
@@ -169,6 +172,7 @@ impl From<&CheckArgs> for Thresholds {
         Self {
             max_e_max_syst_m: args.max_e_max_syst_m,
             max_e_max_syst_after_m: args.max_e_max_syst_after_m,
+            max_e_max_syst_after_loo_m: args.max_e_max_syst_after_loo_m,
             max_ed_deviation: args.max_ed_deviation,
             max_eb_deviation: args.max_eb_deviation,
             min_laps_per_direction: args.min_laps_per_direction,

@@ -459,6 +459,8 @@ pub struct Thresholds {
     pub max_e_max_syst_m: Option<f64>,
     /// Largest `E_max,syst` after correction, m.
     pub max_e_max_syst_after_m: Option<f64>,
+    /// Largest `E_max,syst` after correction by leave-one-out, m.
+    pub max_e_max_syst_after_loo_m: Option<f64>,
     /// Largest `|E_d - 1|`.
     pub max_ed_deviation: Option<f64>,
     /// Largest `|E_b - 1|`.
@@ -500,6 +502,9 @@ impl Thresholds {
         Self {
             max_e_max_syst_m: over.max_e_max_syst_m.or(self.max_e_max_syst_m),
             max_e_max_syst_after_m: over.max_e_max_syst_after_m.or(self.max_e_max_syst_after_m),
+            max_e_max_syst_after_loo_m: over
+                .max_e_max_syst_after_loo_m
+                .or(self.max_e_max_syst_after_loo_m),
             max_ed_deviation: over.max_ed_deviation.or(self.max_ed_deviation),
             max_eb_deviation: over.max_eb_deviation.or(self.max_eb_deviation),
             min_laps_per_direction: over.min_laps_per_direction.or(self.min_laps_per_direction),
@@ -516,6 +521,10 @@ impl Thresholds {
         for (key, value) in [
             ("max_e_max_syst_m", self.max_e_max_syst_m),
             ("max_e_max_syst_after_m", self.max_e_max_syst_after_m),
+            (
+                "max_e_max_syst_after_loo_m",
+                self.max_e_max_syst_after_loo_m,
+            ),
             ("max_ed_deviation", self.max_ed_deviation),
             ("max_eb_deviation", self.max_eb_deviation),
         ] {

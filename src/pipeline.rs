@@ -23,7 +23,7 @@ use crate::{
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{EncoderSample, PoseSample, Sample},
     spill::{Spill, Spilled},
-    umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError},
+    umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError, Scatter},
 };
 
 /// What can stop a run.
@@ -241,6 +241,15 @@ pub struct Calibration {
     pub correction: Correction,
     /// UMBmark figures of the same laps dead-reckoned with the correction.
     pub figures_after: Figures,
+    /// UMBmark figures of each lap corrected with parameters fitted without
+    /// it (leave-one-out); `None` with fewer than two laps in a direction.
+    pub figures_loo: Option<Figures>,
+    /// Scatter of the corrected return positions, cw and ccw.
+    pub scatter_after: [Option<Scatter>; 2],
+    /// Whether E_max,syst after correction is above 3 SEM: the systematic
+    /// error still stands out of the scatter, and another round of
+    /// calibration would help (as the paper iterates).
+    pub another_round: Option<bool>,
     /// The extended UMBmark's figure, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
     /// Things the user should know.
@@ -683,6 +692,70 @@ fn wrong_side(robot: &RobotParams, results: &[InputResult]) -> Result<()> {
     .into())
 }
 
+/// Each bump-free lap corrected with the parameters fitted on the others:
+/// the out-of-sample figures. `None` when a direction has fewer than two laps.
+fn leave_one_out(
+    laps: &[MeasuredLap],
+    robot: &RobotParams,
+    side_m: f64,
+) -> Result<Option<Figures>> {
+    let systematic: Vec<&MeasuredLap> = laps.iter().filter(|l| !l.bumps).collect();
+    let count = |d| {
+        systematic
+            .iter()
+            .filter(|l| l.window.direction == d)
+            .count()
+    };
+    if count(Direction::Cw) < 2 || count(Direction::Ccw) < 2 {
+        return Ok(None);
+    }
+    let errors: Vec<(Direction, ReturnError)> = systematic
+        .par_iter()
+        .enumerate()
+        .map(|(i, lap)| {
+            let others = |d| {
+                systematic
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, l)| *j != i && l.window.direction == d)
+                    .map(|(_, l)| l.error)
+                    .collect::<Vec<_>>()
+            };
+            let fit = Figures::compute(
+                &others(Direction::Cw),
+                &others(Direction::Ccw),
+                side_m,
+                robot.wheelbase_m,
+            );
+            let c = Correction::from_errors(
+                fit.e_d,
+                fit.e_b,
+                robot.wheelbase_m,
+                robot.wheel_diameter_m,
+            );
+            let params = OdometryParams::corrected(robot, c.c_l, c.c_r, c.wheelbase_m);
+            let (calculated, turn) = integrate(params, &lap.encoders()?);
+            Ok((
+                lap.window.direction,
+                return_error(&lap.absolute_in_lap, &calculated, turn),
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let of = |d| {
+        errors
+            .iter()
+            .filter(|(dir, _)| *dir == d)
+            .map(|(_, e)| *e)
+            .collect::<Vec<_>>()
+    };
+    Ok(Some(Figures::compute(
+        &of(Direction::Cw),
+        &of(Direction::Ccw),
+        side_m,
+        robot.wheelbase_m,
+    )))
+}
+
 /// Combines the laps of the recordings of one run into a calibration.
 pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     let first = results.first().expect("a run has at least one input");
@@ -833,6 +906,15 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         square_side_m,
         correction.wheelbase_m,
     );
+    let figures_loo = leave_one_out(&laps, &robot, square_side_m)?;
+    let scatter_after = [
+        Scatter::of(&after(Direction::Cw)),
+        Scatter::of(&after(Direction::Ccw)),
+    ];
+    let another_round = match scatter_after {
+        [Some(cw), Some(ccw)] => Some(figures_after.e_max_syst_m > 3.0 * cw.sem_m.max(ccw.sem_m)),
+        _ => None,
+    };
     let bump = |direction| {
         laps.iter()
             .filter(|l| l.bumps && l.window.direction == direction)
@@ -853,6 +935,9 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         figures,
         correction,
         figures_after,
+        figures_loo,
+        scatter_after,
+        another_round,
         nonsystematic,
         warnings,
     })

@@ -431,3 +431,52 @@ mod tests {
         assert_eq!(n.runs, 3);
     }
 }
+
+/// The scatter of a direction's return positions about their centre of gravity.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Scatter {
+    /// Sample standard deviation of eps_x, m.
+    pub sigma_x_m: f64,
+    /// Sample standard deviation of eps_y, m.
+    pub sigma_y_m: f64,
+    /// Standard error of the mean position, `sqrt((s_x^2 + s_y^2) / n)`, m.
+    pub sem_m: f64,
+}
+
+impl Scatter {
+    /// The scatter of `errors`; `None` for fewer than two runs.
+    pub fn of(errors: &[ReturnError]) -> Option<Self> {
+        let n = errors.len();
+        if n < 2 {
+            return None;
+        }
+        let cg = DirectionFigures::of(errors);
+        let var = |f: fn(&ReturnError) -> f64, mean: f64| {
+            errors.iter().map(|e| (f(e) - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+        };
+        let (vx, vy) = (var(|e| e.x_m, cg.x_cg_m), var(|e| e.y_m, cg.y_cg_m));
+        Some(Self {
+            sigma_x_m: vx.sqrt(),
+            sigma_y_m: vy.sqrt(),
+            sem_m: ((vx + vy) / n as f64).sqrt(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod scatter_tests {
+    use super::*;
+
+    #[test]
+    fn standard_error_of_the_mean() {
+        let at = |x_m, y_m| ReturnError {
+            x_m,
+            y_m,
+            theta_rad: 0.0,
+        };
+        let s = Scatter::of(&[at(1.0, 0.0), at(3.0, 0.0), at(2.0, 2.0), at(2.0, -2.0)]).unwrap();
+        // var_x = 2/3, var_y = 8/3; sem = sqrt((2/3 + 8/3) / 4).
+        assert!((s.sem_m - (10.0_f64 / 12.0).sqrt()).abs() < 1e-12);
+        assert!(Scatter::of(&[at(1.0, 1.0)]).is_none());
+    }
+}

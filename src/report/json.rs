@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use crate::umbmark::Scatter;
 use crate::{
     config::{RobotParams, Ros2Params},
     pipeline::{Calibration, SkippedStretch},
@@ -35,6 +36,8 @@ pub struct Report {
     pub correction: Correction,
     /// The same laps dead-reckoned with the corrected parameters.
     pub after_correction: AfterReport,
+    /// Out-of-sample figures and whether another round is advised.
+    pub honest: HonestReport,
     /// The extended UMBmark, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
     /// Things the user should know.
@@ -142,6 +145,21 @@ pub struct AfterReport {
     pub ccw: DirectionFigures,
 }
 
+/// Figures that do not flatter the correction.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HonestReport {
+    /// E_max,syst after correction by leave-one-out (each lap corrected with
+    /// parameters fitted without it), m; null with fewer than 2 laps a direction.
+    pub e_max_syst_after_loo_m: Option<f64>,
+    /// Scatter of the corrected cw return positions (standard error of the mean).
+    pub cw: Option<Scatter>,
+    /// Scatter of the corrected ccw return positions.
+    pub ccw: Option<Scatter>,
+    /// Whether E_max,syst after correction exceeds 3 SEM (another round of
+    /// calibration would help, as the paper iterates).
+    pub another_round_advised: Option<bool>,
+}
+
 /// `A`, `B` or `A+B`.
 pub fn error_kind_label(kind: ErrorKind) -> &'static str {
     match kind {
@@ -216,6 +234,12 @@ impl Report {
                 e_max_syst_m: calibration.figures_after.e_max_syst_m,
                 cw: calibration.figures_after.cw,
                 ccw: calibration.figures_after.ccw,
+            },
+            honest: HonestReport {
+                e_max_syst_after_loo_m: calibration.figures_loo.map(|f| f.e_max_syst_m),
+                cw: calibration.scatter_after[0],
+                ccw: calibration.scatter_after[1],
+                another_round_advised: calibration.another_round,
             },
             nonsystematic: calibration.nonsystematic,
             warnings: calibration.warnings.clone(),

@@ -89,6 +89,23 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         "| beta (deg) | {:.4} | {:.4} |",
         u.beta_deg, u.beta_y_deg
     )?;
+    if let (Some(cw), Some(ccw), Some(again)) = (
+        &report.honest.cw,
+        &report.honest.ccw,
+        report.honest.another_round_advised,
+    ) {
+        writeln!(
+            out,
+            "Standard error of the mean return position after correction: cw {} mm, ccw {} mm; {}.\n",
+            mm(cw.sem_m),
+            mm(ccw.sem_m),
+            if again {
+                "E_max,syst is above 3 SEM: another round of calibration would help"
+            } else {
+                "E_max,syst is within 3 SEM: the calibration is as good as the scatter allows"
+            }
+        )?;
+    }
     match u.radius_m {
         Some(radius) => writeln!(out, "\nRadius of the curved legs R = {radius:.2} m.\n")?,
         None => writeln!(out, "\nThe legs are straight (beta = 0).\n")?,
