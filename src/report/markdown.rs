@@ -49,6 +49,13 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         mm(u.e_max_syst_m),
         mm(report.after_correction.e_max_syst_m)
     )?;
+    if let Some(loo) = report.honest.e_max_syst_after_loo_m {
+        writeln!(
+            out,
+            "| E_max,syst, each lap corrected without itself (mm) | | {} |",
+            mm(loo)
+        )?;
+    }
     writeln!(
         out,
         "| wheelbase (mm) | {:.2} | {:.2} |",
