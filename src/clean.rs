@@ -7,7 +7,7 @@
 //! In: [`EncoderSample`]s in file order. Out: [`EncoderSample`]s in time
 //! order with cumulative (unwrapped, glitch-free) counts, and [`CleanStats`].
 
-use std::collections::BTreeMap;
+use std::collections::VecDeque;
 
 use crate::{odometry::tick_delta, samples::EncoderSample};
 
@@ -115,7 +115,8 @@ impl CleanStats {
 #[derive(Debug)]
 pub struct EncoderCleaner {
     options: CleanOptions,
-    pending: BTreeMap<i64, EncoderSample>,
+    /// Samples not yet released, by time.
+    pending: VecDeque<EncoderSample>,
     newest_ns: i64,
     released_ns: i64,
     last_raw: Option<EncoderSample>,
@@ -131,7 +132,7 @@ impl EncoderCleaner {
     pub fn new(options: CleanOptions) -> Self {
         Self {
             options,
-            pending: BTreeMap::new(),
+            pending: VecDeque::new(),
             newest_ns: i64::MIN,
             released_ns: i64::MIN,
             last_raw: None,
@@ -154,26 +155,43 @@ impl EncoderCleaner {
         if sample.time_ns < self.newest_ns {
             self.stats.reordered += 1;
         }
-        match self.pending.get(&sample.time_ns) {
-            Some(existing) if *existing == sample => self.stats.duplicates += 1,
-            Some(_) => self.stats.conflicting += 1,
-            None => {
-                self.pending.insert(sample.time_ns, sample);
+        // Usually in order: the place is at the back.
+        let at = self
+            .pending
+            .iter()
+            .rposition(|s| s.time_ns <= sample.time_ns)
+            .map_or(0, |i| i + 1);
+        match at.checked_sub(1).map(|i| self.pending[i]) {
+            Some(existing) if existing.time_ns == sample.time_ns => {
+                if existing == sample {
+                    self.stats.duplicates += 1;
+                } else {
+                    self.stats.conflicting += 1;
+                }
             }
+            _ => self.pending.insert(at, sample),
         }
         self.newest_ns = self.newest_ns.max(sample.time_ns);
         let horizon = self
             .newest_ns
             .saturating_sub(self.options.reorder_window_ns);
-        let later = self.pending.split_off(&(horizon.saturating_add(1)));
-        let ready = std::mem::replace(&mut self.pending, later);
-        ready.into_values().map(|s| self.release(s)).collect()
+        let mut ready = Vec::new();
+        while let Some(front) = self
+            .pending
+            .front()
+            .copied()
+            .filter(|s| s.time_ns <= horizon)
+        {
+            self.pending.pop_front();
+            ready.push(self.release(front));
+        }
+        ready
     }
 
     /// Ends the stream: the samples still held, in time order, and the stats.
     pub fn finish(mut self) -> (Vec<EncoderSample>, CleanStats) {
         let rest = std::mem::take(&mut self.pending);
-        let out = rest.into_values().map(|s| self.release(s)).collect();
+        let out = rest.into_iter().map(|s| self.release(s)).collect();
         (out, self.stats)
     }
 

@@ -152,7 +152,8 @@ enum Verdict {
         turns_rad: [f64; 4],
     },
     Prefix,
-    Not(String),
+    /// Not a lap: why, and the length of the leg that did not fit, if that was it.
+    Not(String, Option<f64>),
 }
 
 /// Finds laps in encoder samples, one sample at a time.
@@ -169,7 +170,12 @@ pub struct Segmenter {
     still_since: Option<EncoderSample>,
     last: Option<EncoderSample>,
     found: Vec<Found>,
+    /// Lengths of legs that did not fit L, for telling a wrong L.
+    rejected_legs_m: Vec<f64>,
 }
+
+/// Rejected legs kept (enough for a median).
+const MAX_REJECTED_LEGS: usize = 1000;
 
 impl Segmenter {
     /// A segmenter for a robot with nominal odometry `params` and square side
@@ -184,6 +190,7 @@ impl Segmenter {
             still_since: None,
             last: None,
             found: Vec::new(),
+            rejected_legs_m: Vec::new(),
         }
     }
 
@@ -243,7 +250,7 @@ impl Segmenter {
             let start = first.start_ns();
             let end = self.candidate.back().map_or(start, Movement::end_ns);
             let reason = match (still_moving, self.judge()) {
-                (false, Verdict::Not(reason)) => reason,
+                (false, Verdict::Not(reason, _)) => reason,
                 (true, _) => "the recording ends while the robot moves, before the lap is complete"
                     .to_string(),
                 _ => "the recording ends before the lap is complete".to_string(),
@@ -255,6 +262,11 @@ impl Segmenter {
             }));
         }
         self.found
+    }
+
+    /// Lengths of the legs that were not about L (a few hundred at most).
+    pub fn rejected_legs_m(&self) -> &[f64] {
+        &self.rejected_legs_m
     }
 
     /// Takes what was found so far.
@@ -287,8 +299,10 @@ impl Segmenter {
         self.settle();
     }
 
+    /// The scale against which a leg is too small to count: L, but never
+    /// more than 2 m, so that a wrong L does not hide the real legs.
     fn min_leg_m(&self) -> f64 {
-        self.side_m.unwrap_or(1.0)
+        self.side_m.unwrap_or(1.0).min(2.0)
     }
 
     /// Takes a lap if the candidate is one, gives up its oldest movements
@@ -320,7 +334,12 @@ impl Segmenter {
                     }));
                     return;
                 }
-                Verdict::Not(reason) => {
+                Verdict::Not(reason, leg_m) => {
+                    if let Some(leg_m) = leg_m
+                        && self.rejected_legs_m.len() < MAX_REJECTED_LEGS
+                    {
+                        self.rejected_legs_m.push(leg_m);
+                    }
                     let dropped = self.candidate.pop_front().expect("candidate not empty");
                     self.found.push(Found::Skipped(Skipped {
                         start_time_ns: dropped.start_ns(),
@@ -350,23 +369,29 @@ impl Segmenter {
         for (i, p) in primitives.iter().enumerate() {
             let expected = if i % 2 == 0 { Kind::Leg } else { Kind::Turn };
             if i >= 8 {
-                return Verdict::Not(format!(
-                    "more motion than one lap: {} legs and turns without closing the square",
-                    primitives.len()
-                ));
+                return Verdict::Not(
+                    format!(
+                        "more motion than one lap: {} legs and turns without closing the square",
+                        primitives.len()
+                    ),
+                    None,
+                );
             }
             if p.kind != expected {
-                return Verdict::Not(match expected {
-                    Kind::Leg => format!(
-                        "a turn of {:.1} deg where a leg was expected (motion {} of the lap)",
-                        p.turn_rad.to_degrees(),
-                        i + 1
-                    ),
-                    Kind::Turn => format!(
-                        "two legs without a turn between them (motion {} of the lap)",
-                        i + 1
-                    ),
-                });
+                return Verdict::Not(
+                    match expected {
+                        Kind::Leg => format!(
+                            "a turn of {:.1} deg where a leg was expected (motion {} of the lap)",
+                            p.turn_rad.to_degrees(),
+                            i + 1
+                        ),
+                        Kind::Turn => format!(
+                            "two legs without a turn between them (motion {} of the lap)",
+                            i + 1
+                        ),
+                    },
+                    None,
+                );
             }
             match p.kind {
                 Kind::Leg => {
@@ -375,11 +400,14 @@ impl Segmenter {
                     if p.distance_m <= 0.0
                         || (p.distance_m - reference).abs() > o.leg_tolerance * reference
                     {
-                        return Verdict::Not(format!(
-                            "leg {} is {:.3} m long, not about {reference:.3} m",
-                            i / 2 + 1,
-                            p.distance_m
-                        ));
+                        return Verdict::Not(
+                            format!(
+                                "leg {} is {:.3} m long, not about {reference:.3} m",
+                                i / 2 + 1,
+                                p.distance_m
+                            ),
+                            Some(p.distance_m),
+                        );
                     }
                 }
                 Kind::Turn => {
@@ -387,18 +415,24 @@ impl Segmenter {
                     if sign == 0.0 {
                         sign = this_sign;
                     } else if this_sign != sign {
-                        return Verdict::Not(format!(
-                            "turn {} goes the other way ({:.1} deg)",
-                            i / 2 + 1,
-                            p.turn_rad.to_degrees()
-                        ));
+                        return Verdict::Not(
+                            format!(
+                                "turn {} goes the other way ({:.1} deg)",
+                                i / 2 + 1,
+                                p.turn_rad.to_degrees()
+                            ),
+                            None,
+                        );
                     }
                     if (p.turn_rad.abs() - quarter).abs() > o.turn_tolerance_deg.to_radians() {
-                        return Verdict::Not(format!(
-                            "turn {} is {:.1} deg, not about 90 deg",
-                            i / 2 + 1,
-                            p.turn_rad.to_degrees()
-                        ));
+                        return Verdict::Not(
+                            format!(
+                                "turn {} is {:.1} deg, not about 90 deg",
+                                i / 2 + 1,
+                                p.turn_rad.to_degrees()
+                            ),
+                            None,
+                        );
                     }
                 }
             }
@@ -417,9 +451,12 @@ impl Segmenter {
         let side = self.side_m.unwrap_or(legs.iter().sum::<f64>() / 4.0);
         let gap = pose.translation.vector.norm();
         if gap > o.closure_tolerance * side {
-            return Verdict::Not(format!(
-                "four legs and turns that do not close: the odometry ends {gap:.3} m from the start"
-            ));
+            return Verdict::Not(
+                format!(
+                    "four legs and turns that do not close: the odometry ends {gap:.3} m from the start"
+                ),
+                None,
+            );
         }
         let turns: Vec<f64> = primitives
             .iter()

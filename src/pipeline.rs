@@ -212,8 +212,8 @@ pub struct InputResult {
     pub clean: CleanStats,
     /// Ground-truth samples dropped for repeating another's time.
     pub truth_duplicates: u64,
-    /// Legs of the laps found when L is not used (to diagnose a wrong L).
-    pub free_legs_m: Vec<f64>,
+    /// Lengths of legs that were not about L (to tell a wrong L).
+    pub rejected_legs_m: Vec<f64>,
     /// Laps found, by start time.
     pub laps: Vec<MeasuredLap>,
     /// Stretches skipped, by start time.
@@ -407,11 +407,6 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
         bumps,
         nominal,
         segmenter: Segmenter::new(nominal, robot.square_side_m, options.laps),
-        // Without L, to tell a wrong L from a recording without laps.
-        free: robot
-            .square_side_m
-            .map(|_| Segmenter::new(nominal, None, options.laps)),
-        free_legs_m: Vec::new(),
         truth: GroundTruthTrack {
             samples: VecDeque::new(),
             max_gap_ns: (options.max_ground_truth_gap_s * 1e9) as i64,
@@ -436,7 +431,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
     for sample in rest {
         laps.push(sample);
     }
-    let (laps, skipped, free_legs_m, truth_duplicates) = laps.finish();
+    let (laps, skipped, rejected_legs_m, truth_duplicates) = laps.finish();
     if options.strict {
         let damage = read::Damage {
             cut: stats.cut.clone(),
@@ -460,7 +455,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
         truth_duplicates,
         laps,
         skipped,
-        free_legs_m,
+        rejected_legs_m,
     })
 }
 
@@ -485,8 +480,6 @@ struct LapAssembler<'a> {
     bumps: bool,
     nominal: OdometryParams,
     segmenter: Segmenter,
-    free: Option<Segmenter>,
-    free_legs_m: Vec<f64>,
     truth: GroundTruthTrack,
     /// Laps found, waiting for the ground truth after their end.
     pending: Vec<LapWindow>,
@@ -497,14 +490,6 @@ struct LapAssembler<'a> {
 impl LapAssembler<'_> {
     fn push(&mut self, sample: EncoderSample) {
         self.segmenter.push(sample);
-        if let Some(free) = &mut self.free {
-            free.push(sample);
-            for found in free.drain() {
-                if let Found::Lap(lap) = found {
-                    self.free_legs_m.extend(lap.legs_m);
-                }
-            }
-        }
         for found in self.segmenter.drain() {
             match found {
                 Found::Lap(window) => self.pending.push(window),
@@ -542,9 +527,10 @@ impl LapAssembler<'_> {
         }
     }
 
-    /// The laps and skipped stretches by start time, the free segmenter's
-    /// legs, and the ground-truth duplicates dropped.
+    /// The laps and skipped stretches by start time, the legs rejected as
+    /// not about L, and the ground-truth duplicates dropped.
     fn finish(mut self) -> (Vec<MeasuredLap>, Vec<Skipped>, Vec<f64>, u64) {
+        let rejected_legs_m = self.segmenter.rejected_legs_m().to_vec();
         let segmenter = std::mem::replace(
             &mut self.segmenter,
             Segmenter::new(self.nominal, None, LapOptions::default()),
@@ -555,13 +541,6 @@ impl LapAssembler<'_> {
                 Found::Skipped(stretch) => self.skipped.push(stretch),
             }
         }
-        if let Some(free) = self.free.take() {
-            for found in free.finish() {
-                if let Found::Lap(lap) = found {
-                    self.free_legs_m.extend(lap.legs_m);
-                }
-            }
-        }
         for window in std::mem::take(&mut self.pending) {
             self.measure(window);
         }
@@ -570,7 +549,7 @@ impl LapAssembler<'_> {
         (
             self.laps,
             self.skipped,
-            self.free_legs_m,
+            rejected_legs_m,
             self.truth.duplicates,
         )
     }
@@ -658,15 +637,15 @@ pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibra
     combine(results)
 }
 
-/// A side length L that the odometry's legs contradict (laps are found
-/// without it, with legs far from it) is a parameter error.
+/// A side length L that the odometry's legs contradict (no lap is found,
+/// and the legs it rejected are far from L) is a parameter error.
 fn wrong_side(robot: &RobotParams, results: &[InputResult]) -> Result<()> {
     let Some(side_m) = robot.square_side_m else {
         return Ok(());
     };
     let mut legs: Vec<f64> = results
         .iter()
-        .flat_map(|r| r.free_legs_m.iter().copied())
+        .flat_map(|r| r.rejected_legs_m.iter().copied())
         .collect();
     legs.sort_by(f64::total_cmp);
     let Some(&median) = legs.get(legs.len() / 2) else {
@@ -685,75 +664,64 @@ fn wrong_side(robot: &RobotParams, results: &[InputResult]) -> Result<()> {
             .cloned()
             .unwrap_or_else(|| "the robot parameters".to_string()),
         reason: format!(
-            "the odometry drove squares with legs of {median:.3} m ({} legs), {ratio:.3} times L",
+            "the odometry drove legs of {median:.3} m (median of {} legs), {ratio:.3} times L",
             legs.len()
         ),
     }
     .into())
 }
 
-/// Each bump-free lap corrected with the parameters fitted on the others:
-/// the out-of-sample figures. `None` when a direction has fewer than two laps.
-fn leave_one_out(
+/// For each lap, the odometry fitted on the other bump-free laps
+/// (leave-one-out); `None` for bump laps, and altogether when a direction
+/// has fewer than two laps.
+fn leave_one_out_params(
     laps: &[MeasuredLap],
     robot: &RobotParams,
     side_m: f64,
-) -> Result<Option<Figures>> {
-    let systematic: Vec<&MeasuredLap> = laps.iter().filter(|l| !l.bumps).collect();
+) -> Option<Vec<Option<OdometryParams>>> {
     let count = |d| {
-        systematic
-            .iter()
-            .filter(|l| l.window.direction == d)
+        laps.iter()
+            .filter(|l| !l.bumps && l.window.direction == d)
             .count()
     };
     if count(Direction::Cw) < 2 || count(Direction::Ccw) < 2 {
-        return Ok(None);
+        return None;
     }
-    let errors: Vec<(Direction, ReturnError)> = systematic
-        .par_iter()
-        .enumerate()
-        .map(|(i, lap)| {
-            let others = |d| {
-                systematic
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, l)| *j != i && l.window.direction == d)
-                    .map(|(_, l)| l.error)
-                    .collect::<Vec<_>>()
-            };
-            let fit = Figures::compute(
-                &others(Direction::Cw),
-                &others(Direction::Ccw),
-                side_m,
-                robot.wheelbase_m,
-            );
-            let c = Correction::from_errors(
-                fit.e_d,
-                fit.e_b,
-                robot.wheelbase_m,
-                robot.wheel_diameter_m,
-            );
-            let params = OdometryParams::corrected(robot, c.c_l, c.c_r, c.wheelbase_m);
-            let (calculated, turn) = integrate(params, &lap.encoders()?);
-            Ok((
-                lap.window.direction,
-                return_error(&lap.absolute_in_lap, &calculated, turn),
-            ))
-        })
-        .collect::<Result<_>>()?;
-    let of = |d| {
-        errors
-            .iter()
-            .filter(|(dir, _)| *dir == d)
-            .map(|(_, e)| *e)
-            .collect::<Vec<_>>()
-    };
-    Ok(Some(Figures::compute(
-        &of(Direction::Cw),
-        &of(Direction::Ccw),
-        side_m,
-        robot.wheelbase_m,
-    )))
+    Some(
+        laps.iter()
+            .enumerate()
+            .map(|(i, lap)| {
+                if lap.bumps {
+                    return None;
+                }
+                let others = |d| {
+                    laps.iter()
+                        .enumerate()
+                        .filter(|(j, l)| *j != i && !l.bumps && l.window.direction == d)
+                        .map(|(_, l)| l.error)
+                        .collect::<Vec<_>>()
+                };
+                let fit = Figures::compute(
+                    &others(Direction::Cw),
+                    &others(Direction::Ccw),
+                    side_m,
+                    robot.wheelbase_m,
+                );
+                let c = Correction::from_errors(
+                    fit.e_d,
+                    fit.e_b,
+                    robot.wheelbase_m,
+                    robot.wheel_diameter_m,
+                );
+                Some(OdometryParams::corrected(
+                    robot,
+                    c.c_l,
+                    c.c_r,
+                    c.wheelbase_m,
+                ))
+            })
+            .collect(),
+    )
 }
 
 /// Combines the laps of the recordings of one run into a calibration.
@@ -889,11 +857,41 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         correction.c_r,
         correction.wheelbase_m,
     );
-    laps.par_iter_mut().try_for_each(|lap| -> Result<()> {
-        let (calculated, turn) = integrate(corrected, &lap.encoders()?);
-        lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
-        Ok(())
-    })?;
+    // Every lap read back once: corrected in-sample, and out of sample.
+    let loo_params = leave_one_out_params(&laps, &robot, square_side_m);
+    let loo_errors: Vec<Option<(Direction, ReturnError)>> = laps
+        .par_iter_mut()
+        .enumerate()
+        .map(|(i, lap)| -> Result<_> {
+            let encoders = lap.encoders()?;
+            let (calculated, turn) = integrate(corrected, &encoders);
+            lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
+            let loo = loo_params.as_ref().and_then(|p| p[i]);
+            Ok(loo.map(|params| {
+                let (calculated, turn) = integrate(params, &encoders);
+                (
+                    lap.window.direction,
+                    return_error(&lap.absolute_in_lap, &calculated, turn),
+                )
+            }))
+        })
+        .collect::<Result<_>>()?;
+    let loo_of = |d| {
+        loo_errors
+            .iter()
+            .flatten()
+            .filter(|(dir, _)| *dir == d)
+            .map(|(_, e)| *e)
+            .collect::<Vec<_>>()
+    };
+    let figures_loo = loo_params.map(|_| {
+        Figures::compute(
+            &loo_of(Direction::Cw),
+            &loo_of(Direction::Ccw),
+            square_side_m,
+            robot.wheelbase_m,
+        )
+    });
     let after = |direction| {
         laps.iter()
             .filter(|l| !l.bumps && l.window.direction == direction)
@@ -906,7 +904,6 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         square_side_m,
         correction.wheelbase_m,
     );
-    let figures_loo = leave_one_out(&laps, &robot, square_side_m)?;
     let scatter_after = [
         Scatter::of(&after(Direction::Cw)),
         Scatter::of(&after(Direction::Ccw)),

@@ -30,18 +30,28 @@ const RECORD_LENGTH_LIMIT: usize = 1 << 32;
 /// damaged size field must not make the reader reserve exabytes).
 const CHUNK_UNCOMPRESSED_LIMIT: u64 = 1 << 30;
 
-/// The records of a chunk, decompressed and checked (CRC), all or none;
-/// for a `partial` chunk (the file ends inside it), every complete record.
-/// Every length is bounded by the chunk's declared uncompressed size, which
-/// is itself bounded, so a damaged size field cannot make the reader
-/// reserve exabytes.
-fn chunk_records(
+/// What [`chunk_records`] did.
+enum ChunkOutcome {
+    /// Every record was visited (or the visitor asked to stop).
+    Done(Flow),
+    /// The chunk is corrupt: why. No record of it was visited.
+    Corrupt(String),
+}
+
+/// Visits the records of a chunk, decompressed and checked (size, CRC)
+/// before any is visited; for a `partial` chunk (the file ends inside it),
+/// every complete record. Every length is bounded by the chunk's declared
+/// uncompressed size, which is itself bounded, so a damaged size field
+/// cannot make the reader reserve exabytes.
+fn chunk_records<E>(
     header: &ChunkHeader,
     data: &[u8],
     partial: bool,
-) -> Result<Vec<Record<'static>>, String> {
+    visit: &mut impl FnMut(Record<'_>) -> Result<Flow, E>,
+) -> Result<ChunkOutcome, E> {
+    let corrupt = |reason: String| Ok(ChunkOutcome::Corrupt(reason));
     if header.uncompressed_size > CHUNK_UNCOMPRESSED_LIMIT {
-        return Err(format!(
+        return corrupt(format!(
             "the chunk declares {} uncompressed bytes",
             header.uncompressed_size
         ));
@@ -51,13 +61,16 @@ fn chunk_records(
         data
     } else {
         let length = usize::try_from(header.compressed_size).unwrap_or(usize::MAX);
-        data.get(..length).ok_or_else(|| {
-            format!(
-                "the chunk declares {} compressed bytes but holds {}",
-                header.compressed_size,
-                data.len()
-            )
-        })?
+        match data.get(..length) {
+            Some(compressed) => compressed,
+            None => {
+                return corrupt(format!(
+                    "the chunk declares {} compressed bytes but holds {}",
+                    header.compressed_size,
+                    data.len()
+                ));
+            }
+        }
     };
     let mut records_bytes = Vec::with_capacity(size);
     let decompressed = match header.compression.as_str() {
@@ -71,19 +84,21 @@ fn chunk_records(
         "lz4" => lz4::Decoder::new(compressed)
             .and_then(|d| d.take(size as u64).read_to_end(&mut records_bytes))
             .map(drop),
-        other => return Err(format!("unsupported chunk compression {other:?}")),
+        other => return corrupt(format!("unsupported chunk compression {other:?}")),
     };
     if !partial {
-        decompressed.map_err(|e| format!("{} decompression failed: {e}", header.compression))?;
+        if let Err(e) = decompressed {
+            return corrupt(format!("{} decompression failed: {e}", header.compression));
+        }
         if records_bytes.len() != size {
-            return Err(format!(
+            return corrupt(format!(
                 "the chunk holds {} of its {size} uncompressed bytes",
                 records_bytes.len()
             ));
         }
         let crc = crc32fast::hash(&records_bytes);
         if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
-            return Err(format!(
+            return corrupt(format!(
                 "chunk CRC failed (expected {:08X}, got {crc:08X})",
                 header.uncompressed_crc
             ));
@@ -96,7 +111,6 @@ fn chunk_records(
         .with_record_length_limit(records_bytes.len());
     let mut reader = LinearReader::new_with_options(options);
     let mut input = records_bytes.as_slice();
-    let mut records = Vec::new();
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -107,16 +121,20 @@ fn chunk_records(
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
                 match mcap::parse_record(opcode, data) {
-                    Ok(record) => records.push(record.into_owned()),
-                    Err(error) if !partial => return Err(describe(&error)),
+                    Ok(record) => {
+                        if visit(record)? == Flow::Stop {
+                            return Ok(ChunkOutcome::Done(Flow::Stop));
+                        }
+                    }
+                    // A record that does not parse in a chunk that passed its CRC
+                    // (or was cut): the rest of the chunk is lost.
                     Err(_) => break,
                 }
             }
-            Err(_) if partial => break,
-            Err(error) => return Err(describe(&error)),
+            Err(_) => break,
         }
     }
-    Ok(records)
+    Ok(ChunkOutcome::Done(Flow::Continue))
 }
 
 /// Whether the visitor wants more records.
@@ -257,15 +275,10 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
                 // A chunk's records are checked (CRC, decompression) before
                 // any is used: a corrupt chunk is skipped whole.
                 let range = time_range(&header);
-                match chunk_records(&header, &data, false) {
-                    Ok(records) => {
-                        for record in records {
-                            if visit(record)? == Flow::Stop {
-                                return Ok(end);
-                            }
-                        }
-                    }
-                    Err(error) => end.corrupt_chunks.push(cut(
+                match chunk_records(&header, &data, false, &mut visit)? {
+                    ChunkOutcome::Done(Flow::Stop) => return Ok(end),
+                    ChunkOutcome::Done(Flow::Continue) => {}
+                    ChunkOutcome::Corrupt(error) => end.corrupt_chunks.push(cut(
                         record_offset,
                         format!("corrupt chunk skipped ({error}); lost: {range}"),
                     )),
@@ -302,17 +315,14 @@ fn recover_tail<E: From<ReadError>>(
     let start = 9 + body.position() as usize;
     let mut recovered = 0_u64;
     let mut last_log_time = None;
-    if let Ok(records) = chunk_records(&header, &tail[start..], true) {
-        for record in records {
-            if let Record::Message { header, .. } = &record {
-                recovered += 1;
-                last_log_time = Some(header.log_time);
-            }
-            if visit(record)? == Flow::Stop {
-                break;
-            }
+    let mut counting = |record: Record<'_>| {
+        if let Record::Message { header, .. } = &record {
+            recovered += 1;
+            last_log_time = Some(header.log_time);
         }
-    }
+        visit(record)
+    };
+    chunk_records(&header, &tail[start..], true, &mut counting)?;
     let used = match last_log_time {
         Some(t) => format!(
             "{recovered} messages of it recovered, up to {:.3} s",
