@@ -20,7 +20,7 @@ use crate::{
     export::{self, ExportOptions},
     math::Pose2,
     odometry::OdometryParams,
-    pipeline::{self, CalibrateOptions, Calibration, Input, lap_path},
+    pipeline::{self, CalibrateOptions, Calibration, Input, lap_paths},
     read,
     report::{self, json::Report, plots},
     umbmark::Direction,
@@ -168,10 +168,11 @@ fn write_outputs(
         let lap_from_world = lap.start_in_world.inverse();
         let in_lap =
             |poses: Vec<Pose2>| xy(&poses.iter().map(|p| lap_from_world * p).collect::<Vec<_>>());
+        let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
         paths.push(plots::LapPaths {
             truth: in_lap(lap.truth_path()?.iter().map(|s| s.pose_in_world).collect()),
-            raw: in_lap(lap_path(nominal, lap)?),
-            corrected: in_lap(lap_path(corrected, lap)?),
+            raw: in_lap(raw),
+            corrected: in_lap(corrected),
         });
     }
     let figures = [

@@ -23,7 +23,7 @@ use crate::{
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, Result, lap_path},
+    pipeline::{Calibration, InputResult, Result, lap_paths},
     read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
     samples::{EncoderSample, PoseSample, Sample},
@@ -384,7 +384,7 @@ pub fn write_calibrated(
     let mut messages = Vec::new();
     for (index, lap) in &laps {
         let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
-        let (raw, corrected) = (lap_path(nominal, lap)?, lap_path(corrected, lap)?);
+        let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
         let scene = render::lap_entity(index + 1, lap, [&truth, &raw, &corrected], &frame_id);
         messages.push(Pending {
             log_time_ns: log_time(lap.window.end_time_ns),

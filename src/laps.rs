@@ -20,7 +20,12 @@
 
 use std::collections::VecDeque;
 
-use crate::{odometry::OdometryParams, samples::EncoderSample, umbmark::Direction};
+use crate::{
+    math::{Pose2, pose2},
+    odometry::OdometryParams,
+    samples::EncoderSample,
+    umbmark::Direction,
+};
 
 /// Tolerances of the segmentation.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -108,6 +113,9 @@ struct Primitive {
 struct Movement {
     samples: Vec<EncoderSample>,
     primitives: Vec<Primitive>,
+    /// Dead reckoning over the movement, from its start: for the closure
+    /// check, which composes the movements instead of integrating again.
+    end_in_start: Pose2,
 }
 
 impl Movement {
@@ -118,6 +126,8 @@ impl Movement {
         if distance_m == 0.0 && turn_rad == 0.0 {
             return;
         }
+        let (sin, cos) = (0.5 * turn_rad).sin_cos();
+        self.end_in_start *= pose2(distance_m * cos, distance_m * sin, turn_rad);
         let kind = if (turn_rad * 0.5 * wheelbase_m).abs() > distance_m.abs() {
             Kind::Turn
         } else {
@@ -223,6 +233,7 @@ impl Segmenter {
         let moving = self.moving.get_or_insert_with(|| Movement {
             samples: vec![last],
             primitives: Vec::new(),
+            end_in_start: Pose2::identity(),
         });
         moving.samples.push(sample);
         moving.add(left_m, right_m, self.params.wheelbase_m);
@@ -440,13 +451,12 @@ impl Segmenter {
         if primitives.len() < 8 {
             return Verdict::Prefix;
         }
-        // Closure: the odometry must end near where it started.
-        let samples: Vec<EncoderSample> = self
+        // Closure: the odometry must end near where it started (the
+        // movements composed; the rests between them do not move).
+        let pose = self
             .candidate
             .iter()
-            .flat_map(|m| m.samples.iter().copied())
-            .collect();
-        let (pose, _) = crate::odometry::integrate(self.params, &samples);
+            .fold(Pose2::identity(), |pose, m| pose * m.end_in_start);
         let legs: Vec<f64> = primitives.iter().step_by(2).map(|p| p.distance_m).collect();
         let side = self.side_m.unwrap_or(legs.iter().sum::<f64>() / 4.0);
         let gap = pose.translation.vector.norm();

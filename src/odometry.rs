@@ -114,9 +114,9 @@ impl DeadReckoner {
             distance_m: 0.5 * (right_m + left_m),
             turn_rad: (right_m - left_m) / self.params.wheelbase_m,
         };
-        let mid_heading = self.heading_rad + 0.5 * step.turn_rad;
-        self.x_m += step.distance_m * mid_heading.cos();
-        self.y_m += step.distance_m * mid_heading.sin();
+        let (sin, cos) = (self.heading_rad + 0.5 * step.turn_rad).sin_cos();
+        self.x_m += step.distance_m * cos;
+        self.y_m += step.distance_m * sin;
         self.heading_rad += step.turn_rad;
         step
     }

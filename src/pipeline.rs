@@ -615,17 +615,23 @@ fn measure_lap(
     })
 }
 
-/// The dead-reckoned path of a lap from its true start.
-pub fn lap_path(params: OdometryParams, lap: &MeasuredLap) -> Result<Vec<Pose2>> {
-    let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
-    Ok(lap
-        .encoders()?
-        .iter()
-        .map(|s| {
-            reckoner.update(s);
-            reckoner.pose()
-        })
-        .collect())
+/// The dead-reckoned paths of a lap from its true start, one per set of
+/// parameters (the lap read back once).
+pub fn lap_paths<const N: usize>(
+    params: [OdometryParams; N],
+    lap: &MeasuredLap,
+) -> Result<[Vec<Pose2>; N]> {
+    let encoders = lap.encoders()?;
+    Ok(params.map(|params| {
+        let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
+        encoders
+            .iter()
+            .map(|s| {
+                reckoner.update(s);
+                reckoner.pose()
+            })
+            .collect()
+    }))
 }
 
 /// Calibrates from the laps of `inputs` (one run).
