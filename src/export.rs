@@ -71,10 +71,12 @@ pub fn output_path(dir: &Path, input: &Path) -> PathBuf {
 }
 
 /// A message of a new channel waiting for its place in log-time order.
-struct Pending {
+/// Rendered only when its time comes, so that the scenes of many laps are
+/// not all held at once.
+struct Pending<'a> {
     log_time_ns: u64,
     channel: usize,
-    data: Vec<u8>,
+    data: Box<dyn FnOnce() -> Result<Vec<u8>> + 'a>,
 }
 
 /// The two dead reckonings written while the encoder messages stream past.
@@ -168,11 +170,11 @@ impl OdometryStreams {
 }
 
 /// What a copy adds besides the odometry.
-struct Additions {
+struct Additions<'a> {
     /// Extra channels: topic and schema.
     channels: Vec<(&'static str, NewSchema)>,
     /// Their messages, by log time.
-    messages: Vec<Pending>,
+    messages: Vec<Pending<'a>>,
     metadata: Option<(String, std::collections::BTreeMap<String, String>)>,
     attachment: Option<(String, Vec<u8>)>,
 }
@@ -217,7 +219,7 @@ fn copy_with_odometry(
     inputs: &[PathBuf],
     destination: &Path,
     source: OdometrySource<'_>,
-    additions: Additions,
+    additions: Additions<'_>,
 ) -> Result<(PathBuf, read::Damage)> {
     let OdometrySource {
         encoders,
@@ -245,7 +247,7 @@ fn copy_with_odometry(
     for (topic, schema) in &additions.channels {
         extra_channels.push(out.add_channel(topic, schema, "protobuf")?);
     }
-    let mut pending: VecDeque<Pending> = {
+    let mut pending: VecDeque<Pending<'_>> = {
         let mut messages = additions.messages;
         messages.sort_by_key(|m| m.log_time_ns);
         messages.into()
@@ -271,7 +273,7 @@ fn copy_with_odometry(
                     .is_some_and(|m| m.log_time_ns <= header.log_time)
                 {
                     let m = pending.pop_front().expect("checked");
-                    out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
+                    out.write(extra_channels[m.channel], m.log_time_ns, &(m.data)()?)?;
                 }
                 last_log_time = last_log_time.max(header.log_time);
             }
@@ -311,7 +313,7 @@ fn copy_with_odometry(
         )?;
     }
     for m in pending {
-        out.write(extra_channels[m.channel], m.log_time_ns, &m.data)?;
+        out.write(extra_channels[m.channel], m.log_time_ns, &(m.data)()?)?;
     }
     if let Some((name, values)) = additions.metadata {
         out.metadata(&name, values)?;
@@ -381,37 +383,46 @@ pub fn write_calibrated(
         options,
     );
 
-    let mut messages = Vec::new();
-    for (index, lap) in &laps {
-        let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
-        let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
-        let scene = render::lap_entity(index + 1, lap, [&truth, &raw, &corrected], &frame_id);
+    let mut messages: Vec<Pending<'_>> = Vec::new();
+    for &(index, lap) in &laps {
+        let frame_id = frame_id.clone();
         messages.push(Pending {
             log_time_ns: log_time(lap.window.end_time_ns),
             channel: 0,
-            data: encode(&scene),
+            data: Box::new(move || {
+                let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
+                let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
+                Ok(encode(&render::lap_entity(
+                    index + 1,
+                    lap,
+                    [&truth, &raw, &corrected],
+                    &frame_id,
+                )))
+            }),
         });
     }
     let lap_refs: Vec<_> = laps.iter().map(|(_, l)| *l).collect();
     let last_end = lap_refs.last().map_or(0, |l| l.window.end_time_ns);
+    let centres = encode(&render::centres_entity(
+        calibration,
+        &lap_refs,
+        &frame_id,
+        last_end,
+    ));
     messages.push(Pending {
         log_time_ns: log_time(last_end),
         channel: 0,
-        data: encode(&render::centres_entity(
-            calibration,
-            &lap_refs,
-            &frame_id,
-            last_end,
-        )),
+        data: Box::new(move || Ok(centres)),
     });
     let first_time = input.summary.start_time_ns.unwrap_or(0);
+    let message = encode(&render::calibration_message(
+        calibration,
+        i64::try_from(first_time).unwrap_or(0),
+    ));
     messages.push(Pending {
         log_time_ns: first_time,
         channel: 1,
-        data: encode(&render::calibration_message(
-            calibration,
-            i64::try_from(first_time).unwrap_or(0),
-        )),
+        data: Box::new(move || Ok(message)),
     });
     // What the input could not give is in the calibration's warnings already.
     copy_with_odometry(

@@ -203,10 +203,14 @@ pub struct LapPaths {
 }
 
 /// Most points drawn per path.
-const MAX_POINTS: usize = 1500;
+pub const MAX_POINTS: usize = 1500;
+/// Most points drawn over all paths (memory and file size stay bounded
+/// however many laps there are).
+pub const MAX_TOTAL_POINTS: usize = 300_000;
 
-fn thin(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let step = points.len().div_ceil(MAX_POINTS).max(1);
+/// At most `max` points of a path, evenly spaced, the last kept.
+pub fn thin_to(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    let step = points.len().div_ceil(max.max(2)).max(1);
     let mut out: Vec<_> = points.iter().step_by(step).copied().collect();
     if let Some(&last) = points.last()
         && out.last() != Some(&last)
@@ -238,7 +242,10 @@ pub fn paths_svg(laps: &[LapPaths], title: &str) -> PlotResult<String> {
                     (&lap.truth, TRUTH, "ground truth"),
                 ] {
                     let drawn = chart
-                        .draw_series(LineSeries::new(thin(points), color.stroke_width(1)))
+                        .draw_series(LineSeries::new(
+                            thin_to(points, MAX_POINTS),
+                            color.stroke_width(1),
+                        ))
                         .map_err(err)?;
                     if i == 0 {
                         drawn.label(label).legend(move |(x, y)| {
