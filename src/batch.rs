@@ -162,12 +162,17 @@ fn write_outputs(
     report::markdown::render(&report, &run.name, &mut markdown).expect("writing to a Vec");
     let nominal = OdometryParams::nominal(&calibration.robot);
     let corrected = calibration.corrected_params();
-    // Each lap in its own start frame, so that all laps overlay one square.
+    // Each lap in its own start frame, so that all laps overlay one square;
+    // thinned as they come, so memory stays bounded however many laps.
+    let per_path = (plots::MAX_TOTAL_POINTS / (3 * calibration.laps.len().max(1)))
+        .clamp(100, plots::MAX_POINTS);
     let mut paths = Vec::new();
     for lap in &calibration.laps {
         let lap_from_world = lap.start_in_world.inverse();
-        let in_lap =
-            |poses: Vec<Pose2>| xy(&poses.iter().map(|p| lap_from_world * p).collect::<Vec<_>>());
+        let in_lap = |poses: Vec<Pose2>| {
+            let in_lap: Vec<Pose2> = poses.iter().map(|p| lap_from_world * p).collect();
+            plots::thin_to(&xy(&in_lap), per_path)
+        };
         let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
         paths.push(plots::LapPaths {
             truth: in_lap(lap.truth_path()?.iter().map(|s| s.pose_in_world).collect()),
