@@ -334,19 +334,28 @@ fn main() {
     }
     // Two recordings: one after the other on one core, or both on two.
     let a = recordings[0].1.to_str().unwrap();
-    let b_path = data_dir().join("medium-copy.mcap");
+    let b_path = data_dir().join(format!(
+        "{}-copy.mcap",
+        recordings[0].1.file_stem().unwrap().to_string_lossy()
+    ));
     if !b_path.exists() {
         std::fs::copy(&recordings[0].1, &b_path).unwrap();
     }
     let b = b_path.to_str().unwrap();
-    let (one_core, _) = best(runs, || {
-        run(
+    let (sequential, _) = best(runs, || {
+        let (first, _) = run(
             &binary,
-            &["calibrate", a, b, "--report-only", "--out", out],
+            &["calibrate", a, "--report-only", "--out", out],
             Some(1),
-        )
+        );
+        let (second, _) = run(
+            &binary,
+            &["calibrate", b, "--report-only", "--out", out],
+            Some(1),
+        );
+        (first + second, 0.0)
     });
-    let (two_cores, _) = best(runs, || {
+    let (together, _) = best(runs, || {
         run(
             &binary,
             &["calibrate", a, b, "--report-only", "--out", out],
@@ -355,9 +364,9 @@ fn main() {
     });
     println!();
     println!(
-        "two recordings, --report-only: one core {:.3} s, two cores {:.3} s: {:.2} times faster",
-        one_core.as_secs_f64(),
-        two_cores.as_secs_f64(),
-        one_core.as_secs_f64() / two_cores.as_secs_f64()
+        "two recordings, --report-only: one after the other {:.3} s, together on two cores {:.3} s: {:.2} times faster",
+        sequential.as_secs_f64(),
+        together.as_secs_f64(),
+        sequential.as_secs_f64() / together.as_secs_f64()
     );
 }
