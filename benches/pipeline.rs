@@ -284,6 +284,28 @@ fn mib(path: &Path) -> f64 {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    if std::env::args().any(|a| a == "--huge") {
+        // Peak memory on a 1 GiB recording (600 laps at 1 kHz, about 7.5 hours).
+        let binary = binary();
+        let path = long_recording("huge-600", 600);
+        let out = data_dir().join("out");
+        for args in [vec!["--report-only"], vec![]] {
+            let mut all = vec![
+                "calibrate",
+                path.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            all.extend(args.iter().copied());
+            let (time, rss) = run(&binary, &all, Some(1));
+            println!(
+                "{} MiB, calibrate {args:?}: {:.1} s, peak RSS {rss:.1} MiB",
+                mib(&path).round(),
+                time.as_secs_f64()
+            );
+        }
+        return;
+    }
     let binary = binary();
     let out = data_dir().join("out");
     let out = out.to_str().unwrap();
