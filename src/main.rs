@@ -80,11 +80,21 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(outcome) => outcome.code(),
+        // The reader of our output went away (`umbmark ... | head`): not an error of ours.
+        Err(error) if is_broken_pipe(&error) => Outcome::Success.code(),
         Err(error) => {
             eprintln!("error: {error:#}");
             Outcome::Failure.code()
         }
     }
+}
+
+fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 fn simulate(args: &SimulateArgs) -> Result<Outcome> {
