@@ -153,7 +153,8 @@ def check_new_messages(source, written, report, closer):
               f"{name}: lap {lap['index']} corrected {d_corrected} vs report")
         if closer and not lap["bumps"]:
             check(d_corrected < d_raw, f"{name}: lap {lap['index']} corrected {d_corrected} not closer than {d_raw}")
-    print(f"{name}: {len(laps)} laps: odometry ends agree with the report, corrected closer to the truth")
+    closer_note = ", corrected closer to the truth" if closer else ""
+    print(f"{name}: {len(laps)} laps: odometry ends agree with the report{closer_note}")
 
 
 def main(binary):
