@@ -187,17 +187,17 @@ struct OdometrySource<'a> {
     streams: OdometryStreams,
 }
 
-/// Writes one sample's raw and corrected poses, at the sample's time, on the
-/// Foxglove channels and, for ROS 2 inputs, the `nav_msgs/msg/Odometry` ones.
+/// Writes one sample's raw and corrected poses, at the log time of the
+/// encoder message they come from, on the Foxglove channels and, for ROS 2 inputs, the `nav_msgs/msg/Odometry` ones.
 fn write_poses(
     out: &mut McapCopy,
     poses: &[PoseSample; 2],
+    log_time_ns: u64,
     frame_id: &str,
     pose_channels: [u16; 2],
     ros2_channels: Option<[u16; 2]>,
     buffer: &mut Vec<u8>,
 ) -> Result<()> {
-    let log_time_ns = log_time(poses[0].time_ns);
     for (channel, pose) in pose_channels.iter().zip(poses) {
         buffer.clear();
         write::pose_in_frame(pose, frame_id)
@@ -256,6 +256,7 @@ fn copy_with_odometry(
     let mut last_log_time = 0;
     let mut current_file = None;
     let mut encoder_channels = std::collections::BTreeSet::new();
+    let mut source_log_times: std::collections::BTreeMap<i64, u64> = Default::default();
     let mut buffer = Vec::new();
     let damage = read::for_each_record(input, |file, record| -> Result<()> {
         if current_file != Some(file) {
@@ -290,10 +291,20 @@ fn copy_with_odometry(
         let Some(Sample::Encoder(sample)) = decoder.sample(encoders, data, log_time_ns) else {
             return Ok(());
         };
+        // The poses of a sample are logged when its message was: held by
+        // sample time until the cleaner releases the sample.
+        source_log_times
+            .entry(sample.time_ns)
+            .or_insert(header.log_time);
         for poses in streams.push(sample) {
+            let logged = source_log_times
+                .remove(&poses[0].time_ns)
+                .unwrap_or(header.log_time);
+            source_log_times = source_log_times.split_off(&poses[0].time_ns);
             write_poses(
                 &mut out,
                 &poses,
+                logged,
                 &frame_id,
                 pose_channels,
                 ros2_channels,
@@ -303,9 +314,13 @@ fn copy_with_odometry(
         Ok(())
     })?;
     for poses in streams.finish() {
+        let logged = source_log_times
+            .remove(&poses[0].time_ns)
+            .unwrap_or(last_log_time);
         write_poses(
             &mut out,
             &poses,
+            logged,
             &frame_id,
             pose_channels,
             ros2_channels,
