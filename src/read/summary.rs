@@ -123,6 +123,27 @@ pub struct RecordingSummary {
 }
 
 impl RecordingSummary {
+    /// A summary of nothing yet.
+    fn empty(path: &Path, files: Vec<PathBuf>, bag: Option<BagInfo>) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            files,
+            bag,
+            profile: String::new(),
+            library: String::new(),
+            channels: Vec::new(),
+            metadata: Vec::new(),
+            attachments: Vec::new(),
+            message_count: 0,
+            start_time_ns: None,
+            end_time_ns: None,
+            bytes_read: 0,
+            cut: None,
+            corrupt_chunks: Vec::new(),
+            chunk_topics: Vec::new(),
+        }
+    }
+
     /// The key/value pairs of the last metadata record named `name`.
     pub fn metadata_record(&self, name: &str) -> Option<&BTreeMap<String, String>> {
         self.metadata
@@ -244,23 +265,8 @@ pub fn for_each_record<E: From<ReadError>>(
 /// Reads the whole recording once and says what it holds.
 pub fn summarize(path: &Path) -> Result<RecordingSummary> {
     let (files, bag) = recording_files(path)?;
-    let mut summary = RecordingSummary {
-        path: path.to_path_buf(),
-        files: files.clone(),
-        bag,
-        profile: String::new(),
-        library: String::new(),
-        channels: Vec::new(),
-        metadata: Vec::new(),
-        attachments: Vec::new(),
-        message_count: 0,
-        start_time_ns: None,
-        end_time_ns: None,
-        bytes_read: 0,
-        cut: None,
-        corrupt_chunks: Vec::new(),
-        chunk_topics: vec![BTreeMap::new(); files.len()],
-    };
+    let mut summary = RecordingSummary::empty(path, files.clone(), bag);
+    summary.chunk_topics = vec![BTreeMap::new(); files.len()];
     // Channels are one across files when topic, schema and encodings agree.
     type Content = (String, String, String, String);
     let mut by_content: HashMap<Content, usize> = HashMap::new();
@@ -404,23 +410,7 @@ pub fn quick_summary(path: &Path) -> Result<RecordingSummary> {
     let Some(indexed) = indexed else {
         return summarize(path);
     };
-    let mut summary = RecordingSummary {
-        path: path.to_path_buf(),
-        files: files.clone(),
-        bag,
-        profile: String::new(),
-        library: String::new(),
-        channels: Vec::new(),
-        metadata: Vec::new(),
-        attachments: Vec::new(),
-        message_count: 0,
-        start_time_ns: None,
-        end_time_ns: None,
-        bytes_read: 0,
-        cut: None,
-        corrupt_chunks: Vec::new(),
-        chunk_topics: Vec::new(),
-    };
+    let mut summary = RecordingSummary::empty(path, files.clone(), bag);
     type Content = (String, String, String, String);
     let mut by_content: HashMap<Content, usize> = HashMap::new();
     for file in indexed {
