@@ -9,7 +9,8 @@
    where the robot stands at each lap's start and end.
 2. The `nav_msgs/msg/Odometry` messages umbmark writes (/umbmark/odom,
    /umbmark/odom_raw) decode with `mcap-ros2-support` from the schema in the
-   file, and equal the Foxglove odometry channels.
+   file, and equal the Foxglove odometry channels; the written file passes
+   `pymcap-cli doctor`.
 
 usage: check_ros2.py UMBMARK_BINARY
 """
@@ -171,7 +172,11 @@ def main(binary):
             check(run.returncode == 0, f"{name}: calibrate exit {run.returncode}: {run.stderr}")
             stem = Path(name).stem
             report = json.loads((Path(out) / stem / "report.json").read_text())
-            check_written(Path(out) / stem / f"{stem}.umbmark.mcap")
+            written = Path(out) / stem / f"{stem}.umbmark.mcap"
+            check_written(written)
+            doctor = subprocess.run([str(Path(sys.executable).parent / "pymcap-cli"), "doctor", str(written)],
+                                    capture_output=True, text=True)
+            check(doctor.returncode == 0, f"{written.name}: pymcap-cli doctor: {doctor.stdout[-2000:]}")
         sums = {"cw": [0.0, 0], "ccw": [0.0, 0]}
         for lap in report["laps"]:
             ex, ey, eth = lap_error(joints, poses, lap["start_time_ns"], lap["end_time_ns"], b, radius)

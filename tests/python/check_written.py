@@ -159,7 +159,7 @@ def check_new_messages(source, written, report, closer):
 
 def main(binary):
     f = ROOT / "fixtures"
-    for name in ("umbmark-clean.mcap", "independent/independent-chunked.mcap",
+    for name in ("umbmark-clean.mcap", "umbmark-short.mcap", "independent/independent-chunked.mcap",
                  "independent/independent-unindexed.mcap"):
         check_output(binary, [f / name])
     # Slip scatters these laps by more than the systematic error of some of
