@@ -120,8 +120,22 @@ pub fn plan(paths: &[PathBuf], bumps: &[PathBuf], group: Option<&str>) -> read::
             inputs,
         }]);
     }
-    let mut seen = BTreeSet::new();
     Ok(recordings
+        .iter()
+        .zip(run_names(&recordings))
+        .map(|(path, name)| {
+            let mut inputs = vec![plain(path)];
+            inputs.extend(bumps.iter().cloned());
+            Run { name, inputs }
+        })
+        .collect())
+}
+
+/// The names of runs of one recording each: the recordings' stems, made
+/// unique with a counter (`run`, `run-2`, ...).
+pub fn run_names(recordings: &[PathBuf]) -> Vec<String> {
+    let mut seen = BTreeSet::new();
+    recordings
         .iter()
         .map(|path| {
             let stem = path
@@ -133,11 +147,9 @@ pub fn plan(paths: &[PathBuf], bumps: &[PathBuf], group: Option<&str>) -> read::
                 name = format!("{stem}-{n}");
                 n += 1;
             }
-            let mut inputs = vec![plain(path)];
-            inputs.extend(bumps.iter().cloned());
-            Run { name, inputs }
+            name
         })
-        .collect())
+        .collect()
 }
 
 fn xy(poses: &[Pose2]) -> Vec<(f64, f64)> {

@@ -187,30 +187,68 @@ struct OdometrySource<'a> {
     streams: OdometryStreams,
 }
 
-/// Writes one sample's raw and corrected poses, at the log time of the
-/// encoder message they come from, on the Foxglove channels and, for ROS 2 inputs, the `nav_msgs/msg/Odometry` ones.
-fn write_poses(
-    out: &mut McapCopy,
-    poses: &[PoseSample; 2],
-    log_time_ns: u64,
-    frame_id: &str,
+/// Writes each sample's raw and corrected poses on the Foxglove channels
+/// and, for ROS 2 inputs, the `nav_msgs/msg/Odometry` ones, logged at the
+/// log time of the encoder message they come from.
+struct PoseWriter {
+    frame_id: String,
     pose_channels: [u16; 2],
     ros2_channels: Option<[u16; 2]>,
-    buffer: &mut Vec<u8>,
-) -> Result<()> {
-    for (channel, pose) in pose_channels.iter().zip(poses) {
-        buffer.clear();
-        write::pose_in_frame(pose, frame_id)
-            .encode(buffer)
-            .expect("a Vec grows as needed");
-        out.write(*channel, log_time_ns, buffer)?;
-    }
-    if let Some(channels) = ros2_channels {
-        for (channel, pose) in channels.iter().zip(poses) {
-            out.write(*channel, log_time_ns, &write::ros2_odometry(pose, frame_id))?;
+    /// (sample time, log time) of the encoder messages whose samples the
+    /// cleaner still holds, by sample time.
+    source_log_times: VecDeque<(i64, u64)>,
+    buffer: Vec<u8>,
+}
+
+impl PoseWriter {
+    /// Notes the log time of the message a sample came from.
+    fn source(&mut self, sample_time_ns: i64, log_time_ns: u64) {
+        let at = self
+            .source_log_times
+            .iter()
+            .rposition(|(t, _)| *t <= sample_time_ns)
+            .map_or(0, |i| i + 1);
+        if at == 0 || self.source_log_times[at - 1].0 != sample_time_ns {
+            self.source_log_times
+                .insert(at, (sample_time_ns, log_time_ns));
         }
     }
-    Ok(())
+
+    /// Writes `poses`; `fallback` is the log time when their source is not known.
+    fn write(&mut self, out: &mut McapCopy, poses: &[PoseSample; 2], fallback: u64) -> Result<()> {
+        let time_ns = poses[0].time_ns;
+        while self
+            .source_log_times
+            .front()
+            .is_some_and(|(t, _)| *t < time_ns)
+        {
+            self.source_log_times.pop_front();
+        }
+        let log_time_ns = match self.source_log_times.front() {
+            Some(&(t, logged)) if t == time_ns => {
+                self.source_log_times.pop_front();
+                logged
+            }
+            _ => fallback,
+        };
+        for (channel, pose) in self.pose_channels.iter().zip(poses) {
+            self.buffer.clear();
+            write::pose_in_frame(pose, &self.frame_id)
+                .encode(&mut self.buffer)
+                .expect("a Vec grows as needed");
+            out.write(*channel, log_time_ns, &self.buffer)?;
+        }
+        if let Some(channels) = self.ros2_channels {
+            for (channel, pose) in channels.iter().zip(poses) {
+                out.write(
+                    *channel,
+                    log_time_ns,
+                    &write::ros2_odometry(pose, &self.frame_id),
+                )?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Copies `input` to `destination` with the odometry channels and `additions`.
@@ -256,8 +294,13 @@ fn copy_with_odometry(
     let mut last_log_time = 0;
     let mut current_file = None;
     let mut encoder_channels = std::collections::BTreeSet::new();
-    let mut source_log_times: std::collections::BTreeMap<i64, u64> = Default::default();
-    let mut buffer = Vec::new();
+    let mut poses_out = PoseWriter {
+        frame_id,
+        pose_channels,
+        ros2_channels,
+        source_log_times: VecDeque::new(),
+        buffer: Vec::new(),
+    };
     let damage = read::for_each_record(input, |file, record| -> Result<()> {
         if current_file != Some(file) {
             current_file = Some(file);
@@ -291,41 +334,15 @@ fn copy_with_odometry(
         let Some(Sample::Encoder(sample)) = decoder.sample(encoders, data, log_time_ns) else {
             return Ok(());
         };
-        // The poses of a sample are logged when its message was: held by
-        // sample time until the cleaner releases the sample.
-        source_log_times
-            .entry(sample.time_ns)
-            .or_insert(header.log_time);
+        // The poses of a sample are logged when its message was.
+        poses_out.source(sample.time_ns, header.log_time);
         for poses in streams.push(sample) {
-            let logged = source_log_times
-                .remove(&poses[0].time_ns)
-                .unwrap_or(header.log_time);
-            source_log_times = source_log_times.split_off(&poses[0].time_ns);
-            write_poses(
-                &mut out,
-                &poses,
-                logged,
-                &frame_id,
-                pose_channels,
-                ros2_channels,
-                &mut buffer,
-            )?;
+            poses_out.write(&mut out, &poses, header.log_time)?;
         }
         Ok(())
     })?;
     for poses in streams.finish() {
-        let logged = source_log_times
-            .remove(&poses[0].time_ns)
-            .unwrap_or(last_log_time);
-        write_poses(
-            &mut out,
-            &poses,
-            logged,
-            &frame_id,
-            pose_channels,
-            ros2_channels,
-            &mut buffer,
-        )?;
+        poses_out.write(&mut out, &poses, last_log_time)?;
     }
     for m in pending {
         out.write(extra_channels[m.channel], m.log_time_ns, &(m.data)()?)?;

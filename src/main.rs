@@ -4,12 +4,7 @@
 
 mod cli;
 
-use std::{
-    collections::BTreeSet,
-    io::Write,
-    path::{Path, PathBuf},
-    process::ExitCode,
-};
+use std::{io::Write, path::PathBuf, process::ExitCode};
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -277,7 +272,7 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
     let select = SelectOptions::from(&args.topics);
     let mut all_inputs = args.inputs.clone();
     all_inputs.push(args.calibration.clone());
-    let stems = output_names(&args.inputs);
+    let stems = batch::run_names(&args.inputs);
     let results: Vec<Result<(PathBuf, read::Damage)>> = args
         .inputs
         .par_iter()
@@ -329,28 +324,4 @@ fn batch_outcome(outcomes: &[Outcome]) -> Outcome {
     } else {
         Outcome::Success
     }
-}
-
-/// Output folder names: the input stems, made unique with a counter.
-fn output_names(inputs: &[PathBuf]) -> Vec<String> {
-    let mut seen = BTreeSet::new();
-    inputs
-        .iter()
-        .map(|path| {
-            let stem = stem(path);
-            let mut name = stem.clone();
-            let mut n = 2;
-            while !seen.insert(name.clone()) {
-                name = format!("{stem}-{n}");
-                n += 1;
-            }
-            name
-        })
-        .collect()
-}
-
-fn stem(path: &Path) -> String {
-    path.file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "run".to_string())
 }
