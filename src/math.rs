@@ -8,6 +8,9 @@ use nalgebra::{Isometry2, UnitQuaternion, Vector2};
 /// A rigid planar transform; `a_from_b * p_in_b = p_in_a`.
 pub type Pose2 = Isometry2<f64>;
 
+/// The covariance of a planar pose (x, y, theta): m^2, m rad, rad^2.
+pub type Covariance3 = nalgebra::Matrix3<f64>;
+
 /// Builds a pose from a position and a heading (counter-clockwise positive).
 pub fn pose2(x_m: f64, y_m: f64, heading_rad: f64) -> Pose2 {
     Pose2::new(Vector2::new(x_m, y_m), heading_rad)

@@ -2,12 +2,15 @@
 //! encoder samples (Borenstein & Feng's model, midpoint integration).
 //!
 //! In: [`EncoderSample`]s and [`OdometryParams`]. Out: poses in the frame the
-//! integration started in, and the cumulative (unwrapped) heading. Pure
-//! functions and a small state machine; no I/O.
+//! integration started in, the cumulative (unwrapped) heading, and the pose
+//! covariance under the per-wheel noise model of Siegwart & Nourbakhsh
+//! (sec. 5.2.4). Pure functions and small state machines; no I/O.
+
+use nalgebra::{Matrix3, Matrix3x2};
 
 use crate::{
     config::RobotParams,
-    math::{Pose2, pose2},
+    math::{Covariance3, Pose2, pose2},
     samples::EncoderSample,
 };
 
@@ -138,6 +141,103 @@ impl DeadReckoner {
     }
 }
 
+/// The per-wheel noise of the odometry: each wheel's travel has a variance
+/// that grows by `k |ds|` over a travel `ds`
+/// (`Sigma_D = diag(k_r |ds_r|, k_l |ds_l|)`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WheelNoise {
+    /// `k_r`, variance of the right wheel's travel per metre travelled, m.
+    pub k_right_m: f64,
+    /// `k_l`, variance of the left wheel's travel per metre travelled, m.
+    pub k_left_m: f64,
+}
+
+/// The pose covariance of a dead reckoning that started with none, split by
+/// its source: `Sigma = k_r * right + k_l * left`. The propagation is linear
+/// in `Sigma` and `Sigma_D`, so one pass gives the covariance for every
+/// `(k_r, k_l)`, which is what fitting them needs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NoiseBasis {
+    /// Covariance of (x, y, theta) for `k_r = 1`, `k_l = 0`.
+    pub right: Covariance3,
+    /// Covariance of (x, y, theta) for `k_r = 0`, `k_l = 1`.
+    pub left: Covariance3,
+}
+
+impl NoiseBasis {
+    /// The covariance for the wheel noise `noise`.
+    pub fn covariance(&self, noise: WheelNoise) -> Covariance3 {
+        self.right * noise.k_right_m + self.left * noise.k_left_m
+    }
+
+    /// Propagates the covariance over `step`, taken from heading
+    /// `heading_rad` (before the step) on wheelbase `wheelbase_m`:
+    /// `Sigma' = F_p Sigma F_p^T + F_rl Sigma_D F_rl^T`.
+    pub fn propagate(&mut self, heading_rad: f64, step: &Step, wheelbase_m: f64) {
+        let ds = step.distance_m;
+        let (sin, cos) = (heading_rad + 0.5 * step.turn_rad).sin_cos();
+        let f_p = Matrix3::new(1.0, 0.0, -ds * sin, 0.0, 1.0, ds * cos, 0.0, 0.0, 1.0);
+        let (half_b, inv_b) = (0.5 / wheelbase_m, 1.0 / wheelbase_m);
+        // Columns: d(x, y, theta) / d(ds_r), d(x, y, theta) / d(ds_l).
+        let f_rl = Matrix3x2::new(
+            0.5 * cos - ds * sin * half_b,
+            0.5 * cos + ds * sin * half_b,
+            0.5 * sin + ds * cos * half_b,
+            0.5 * sin - ds * cos * half_b,
+            inv_b,
+            -inv_b,
+        );
+        let wheel = |column: usize, travel_m: f64| {
+            let f = f_rl.column(column);
+            f * f.transpose() * travel_m.abs()
+        };
+        let f_p_t = f_p.transpose();
+        self.right = f_p * self.right * f_p_t + wheel(0, step.right_m);
+        self.left = f_p * self.left * f_p_t + wheel(1, step.left_m);
+    }
+}
+
+/// Dead reckoning with its covariance, one encoder sample at a time.
+#[derive(Debug, Clone)]
+pub struct UncertainReckoner {
+    reckoner: DeadReckoner,
+    basis: NoiseBasis,
+}
+
+impl UncertainReckoner {
+    /// Starts at `start`, with no uncertainty.
+    pub fn new(params: OdometryParams, start: Pose2) -> Self {
+        Self {
+            reckoner: DeadReckoner::new(params, start),
+            basis: NoiseBasis::default(),
+        }
+    }
+
+    /// Integrates up to `sample`, propagating the covariance.
+    pub fn update(&mut self, sample: &EncoderSample) -> Step {
+        let heading_rad = self.reckoner.heading_rad();
+        let step = self.reckoner.update(sample);
+        let wheelbase_m = self.reckoner.params.wheelbase_m;
+        self.basis.propagate(heading_rad, &step, wheelbase_m);
+        step
+    }
+
+    /// The dead reckoning.
+    pub fn reckoner(&self) -> &DeadReckoner {
+        &self.reckoner
+    }
+
+    /// The covariance so far, in the frame the integration started in.
+    pub fn basis(&self) -> &NoiseBasis {
+        &self.basis
+    }
+}
+
+/// The position block (x, y) of a pose covariance.
+pub fn position_block(covariance: &Covariance3) -> nalgebra::Matrix2<f64> {
+    covariance.fixed_view::<2, 2>(0, 0).into_owned()
+}
+
 /// Dead reckoning over `samples` from the identity pose: the pose of the last
 /// sample in the frame of the first, and the cumulative heading change.
 pub fn integrate(params: OdometryParams, samples: &[EncoderSample]) -> (Pose2, f64) {
@@ -146,6 +246,20 @@ pub fn integrate(params: OdometryParams, samples: &[EncoderSample]) -> (Pose2, f
         reckoner.update(sample);
     }
     (reckoner.pose(), reckoner.heading_rad())
+}
+
+/// [`integrate`] with the covariance of the last pose, in the frame of the
+/// first sample.
+pub fn integrate_uncertain(
+    params: OdometryParams,
+    samples: &[EncoderSample],
+) -> (Pose2, f64, NoiseBasis) {
+    let mut reckoner = UncertainReckoner::new(params, Pose2::identity());
+    for sample in samples {
+        reckoner.update(sample);
+    }
+    let dead = reckoner.reckoner();
+    (dead.pose(), dead.heading_rad(), *reckoner.basis())
 }
 
 #[cfg(test)]
@@ -220,6 +334,105 @@ mod tests {
             &wrapped,
         );
         assert_abs_diff_eq!(pose.translation.x, 1.072, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn straight_line_covariance_matches_the_closed_form() {
+        // theta performs a random walk of 2k/b^2 per metre; y = integral of
+        // theta ds gives var(y) = (2k/b^2) D^3 / 3; var(x) = k D / 2.
+        let (k, b, steps) = (1e-4, 0.5, 4000_i64);
+        let robot = robot();
+        let samples: Vec<_> = (0..=steps).map(|i| sample(i, i, i)).collect();
+        let (_, _, basis) = integrate_uncertain(OdometryParams::nominal(&robot), &samples);
+        let cov = basis.covariance(WheelNoise {
+            k_right_m: k,
+            k_left_m: k,
+        });
+        let d = steps as f64 / 1000.0;
+        assert_abs_diff_eq!(cov[(0, 0)], k * d / 2.0, epsilon = 1e-12);
+        assert_abs_diff_eq!(cov[(2, 2)], 2.0 * k * d / (b * b), epsilon = 1e-12);
+        let var_y = 2.0 * k / (b * b) * d.powi(3) / 3.0;
+        assert!((cov[(1, 1)] / var_y - 1.0).abs() < 1e-3, "{cov}");
+        // The split by wheel: the left wheel alone gives half the variance.
+        let left = basis.covariance(WheelNoise {
+            k_right_m: 0.0,
+            k_left_m: k,
+        });
+        assert_abs_diff_eq!(left[(1, 1)], 0.5 * cov[(1, 1)], epsilon = 1e-15);
+        assert_abs_diff_eq!(left[(1, 2)], 0.5 * cov[(1, 2)], epsilon = 1e-15);
+    }
+
+    #[test]
+    fn propagated_covariance_matches_monte_carlo_on_a_square() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        // A 2 m square with on-the-spot corners, unequal noise on the wheels.
+        let noise = WheelNoise {
+            k_right_m: 4e-5,
+            k_left_m: 1e-5,
+        };
+        let mut samples = vec![sample(0, 0, 0)];
+        let (mut left, mut right) = (0, 0);
+        let quarter = (PI / 2.0 * 0.25 * 1000.0).round() as i64;
+        for _ in 0..4 {
+            for _ in 0..40 {
+                left += 50;
+                right += 50;
+                samples.push(sample(samples.len() as i64, left, right));
+            }
+            for _ in 0..10 {
+                left -= quarter / 10;
+                right += quarter / 10;
+                samples.push(sample(samples.len() as i64, left, right));
+            }
+        }
+        let params = OdometryParams::nominal(&robot());
+        let (end, _, basis) = integrate_uncertain(params, &samples);
+        let predicted = basis.covariance(noise);
+
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let trials = 4000;
+        let mut errors = Vec::with_capacity(trials);
+        for _ in 0..trials {
+            // The true wheels travel what the encoders say, plus noise.
+            let (mut x, mut y, mut th) = (0.0, 0.0, 0.0);
+            for pair in samples.windows(2) {
+                let (l, r) = params.wheel_travel_m(&pair[0], &pair[1]);
+                let n: f64 = StandardNormal.sample(&mut rng);
+                let m: f64 = StandardNormal.sample(&mut rng);
+                let r = r + n * (noise.k_right_m * r.abs()).sqrt();
+                let l = l + m * (noise.k_left_m * l.abs()).sqrt();
+                let (ds, dth) = (0.5 * (r + l), (r - l) / 0.5);
+                x += ds * (th + 0.5 * dth).cos();
+                y += ds * (th + 0.5 * dth).sin();
+                th += dth;
+            }
+            errors.push(nalgebra::Vector3::new(
+                x - end.translation.x,
+                y - end.translation.y,
+                th - end.rotation.angle(),
+            ));
+        }
+        let mean = errors.iter().sum::<nalgebra::Vector3<f64>>() / trials as f64;
+        let sample_cov = errors
+            .iter()
+            .map(|e| (e - mean) * (e - mean).transpose())
+            .sum::<Covariance3>()
+            / (trials - 1) as f64;
+        // Each entry within 5 sampling standard errors (about 2.2% of the
+        // diagonal scale for 4000 trials).
+        for i in 0..3 {
+            for j in 0..3 {
+                let scale = (predicted[(i, i)] * predicted[(j, j)]).sqrt();
+                let diff = (sample_cov[(i, j)] - predicted[(i, j)]).abs() / scale;
+                assert!(
+                    diff < 5.0 * (2.0 / trials as f64).sqrt(),
+                    "entry ({i}, {j}): predicted {}, sampled {}",
+                    predicted[(i, j)],
+                    sample_cov[(i, j)]
+                );
+            }
+        }
     }
 
     #[test]
