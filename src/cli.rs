@@ -308,6 +308,13 @@ pub struct SimulateArgs {
     /// Relative slip of each wheel per turn (standard deviation).
     #[arg(long)]
     pub slip_per_turn: Option<f64>,
+    /// Random noise k_r of the right wheel: its travel's variance grows by
+    /// k_r |ds| (a random walk), m.
+    #[arg(long)]
+    pub wheel_noise_right_m: Option<f64>,
+    /// Random noise k_l of the left wheel, m.
+    #[arg(long)]
+    pub wheel_noise_left_m: Option<f64>,
     /// Ground progress lost at each bump, m.
     #[arg(long)]
     pub bump_loss_m: Option<f64>,
@@ -354,6 +361,8 @@ impl SimulateArgs {
             ground_truth_noise_rad,
             slip_per_leg,
             slip_per_turn,
+            wheel_noise_right_m,
+            wheel_noise_left_m,
             bump_loss_m,
             corner_pause_s,
             lap_pause_s,

@@ -39,6 +39,7 @@ pub mod samples;
 pub mod simulate;
 pub mod spill;
 pub mod umbmark;
+pub mod uncertainty;
 pub mod write;
 
 /// Transport types generated from `schemas/` (protobuf). Converted to

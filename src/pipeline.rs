@@ -19,11 +19,12 @@ use crate::{
     config::{self, RawParams, RobotParams},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
-    odometry::{DeadReckoner, OdometryParams, integrate},
+    odometry::{DeadReckoner, NoiseBasis, OdometryParams, integrate, integrate_uncertain},
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{EncoderSample, PoseSample, Sample},
     spill::{Spill, Spilled},
     umbmark::{Correction, Direction, Figures, Nonsystematic, ReturnError, Scatter},
+    uncertainty::{Ellipse, LapScatter, LapSpread, NoiseFit, ellipse_95, fit_wheel_noise},
 };
 
 /// What can stop a run.
@@ -167,6 +168,15 @@ pub struct MeasuredLap {
     pub error: ReturnError,
     /// Return error with the corrected parameters.
     pub error_after: Option<ReturnError>,
+    /// The covariance basis propagated along the corrected odometry, in the
+    /// lap-start frame.
+    pub noise_basis: Option<NoiseBasis>,
+    /// The predicted 95% ellipse of the return position (lap-start frame),
+    /// when the wheel noise could be fitted.
+    pub ellipse_95: Option<Ellipse>,
+    /// Where the return position fell against the predicted scatter, for
+    /// the bump-free laps the wheel noise was fitted on.
+    pub spread: Option<LapSpread>,
     /// The lap's encoder samples and ground truth, kept on disk.
     pub data: Spilled,
 }
@@ -252,6 +262,9 @@ pub struct Calibration {
     pub another_round: Option<bool>,
     /// The extended UMBmark's figure, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
+    /// The wheel noise fitted to the scatter of the laps, when a direction
+    /// has two bump-free laps or more.
+    pub wheel_noise: Option<NoiseFit>,
     /// Things the user should know.
     pub warnings: Vec<String>,
 }
@@ -611,6 +624,9 @@ fn measure_lap(
         absolute_in_lap,
         error,
         error_after: None,
+        noise_basis: None,
+        ellipse_95: None,
+        spread: None,
         data,
     })
 }
@@ -870,8 +886,9 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         .enumerate()
         .map(|(i, lap)| -> Result<_> {
             let encoders = lap.encoders()?;
-            let (calculated, turn) = integrate(corrected, &encoders);
+            let (calculated, turn, basis) = integrate_uncertain(corrected, &encoders);
             lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
+            lap.noise_basis = Some(basis);
             let loo = loo_params.as_ref().and_then(|p| p[i]);
             Ok(loo.map(|params| {
                 let (calculated, turn) = integrate(params, &encoders);
@@ -918,6 +935,7 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         [Some(cw), Some(ccw)] => Some(figures_after.e_max_syst_m > 3.0 * cw.sem_m.max(ccw.sem_m)),
         _ => None,
     };
+    let wheel_noise = fit_lap_noise(&mut laps);
     let bump = |direction| {
         laps.iter()
             .filter(|l| l.bumps && l.window.direction == direction)
@@ -942,6 +960,34 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         scatter_after,
         another_round,
         nonsystematic,
+        wheel_noise,
         warnings,
     })
+}
+
+/// Fits the wheel noise to the scatter of the bump-free laps' corrected
+/// return errors, and gives every lap its predicted ellipse.
+fn fit_lap_noise(laps: &mut [MeasuredLap]) -> Option<NoiseFit> {
+    let scatter = |lap: &MeasuredLap| {
+        Some(LapScatter {
+            direction: lap.window.direction,
+            error: lap.error_after?,
+            basis: lap.noise_basis?,
+        })
+    };
+    let fitted: Vec<(usize, LapScatter)> = laps
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| !l.bumps)
+        .filter_map(|(i, l)| Some((i, scatter(l)?)))
+        .collect();
+    let input: Vec<LapScatter> = fitted.iter().map(|(_, l)| *l).collect();
+    let fit = fit_wheel_noise(&input)?;
+    for ((index, _), spread) in fitted.iter().zip(&fit.spreads) {
+        laps[*index].spread = *spread;
+    }
+    for lap in laps.iter_mut() {
+        lap.ellipse_95 = lap.noise_basis.map(|b| ellipse_95(&b, fit.noise));
+    }
+    Some(fit)
 }

@@ -112,6 +112,12 @@ pub struct SimConfig {
     pub slip_per_leg: f64,
     /// Relative standard deviation of each wheel's true travel per turn (slip).
     pub slip_per_turn: f64,
+    /// Random wheel noise `k_r` of the per-wheel model: the variance of the
+    /// right wheel's true travel about what its encoder counts grows by
+    /// `k_r |ds|` (a random walk along the travel), m.
+    pub wheel_noise_right_m: f64,
+    /// Random wheel noise `k_l` of the left wheel, m.
+    pub wheel_noise_left_m: f64,
     /// Ground progress lost by the wheel at each bump, m.
     pub bump_loss_m: f64,
     /// Pause at each corner, before and after the turn, s.
@@ -152,6 +158,8 @@ impl Default for SimConfig {
             ground_truth_noise_rad: 0.0,
             slip_per_leg: 0.0,
             slip_per_turn: 0.0,
+            wheel_noise_right_m: 0.0,
+            wheel_noise_left_m: 0.0,
             bump_loss_m: 0.002,
             corner_pause_s: 0.0,
             lap_pause_s: 2.0,
@@ -359,6 +367,26 @@ fn pose_along(start: &Pose2, knots: &[Knot], s: f64, b_true_m: f64) -> Pose2 {
     pose
 }
 
+/// Length of the segments of the random walk of the wheel noise, m.
+const NOISE_SEGMENT_M: f64 = 0.02;
+
+/// The value at `s` of the piecewise-linear function through `points`
+/// (sorted by their first element), `value` picking the coordinate.
+fn piecewise_linear<T: Copy>(points: &[(f64, T)], s: f64, value: impl Fn(T) -> f64) -> f64 {
+    let after = points.partition_point(|&(p, _)| p < s);
+    match (
+        after.checked_sub(1).map(|i| points[i]),
+        points.get(after).copied(),
+    ) {
+        (Some((s0, v0)), Some((s1, v1))) if s1 > s0 => {
+            let f = (s - s0) / (s1 - s0);
+            value(v0) + f * (value(v1) - value(v0))
+        }
+        (_, Some((_, v))) | (Some((_, v)), None) => value(v),
+        (None, None) => 0.0,
+    }
+}
+
 struct Builder<'a> {
     config: &'a SimConfig,
     truth: &'a Truth,
@@ -423,54 +451,65 @@ impl Builder<'_> {
             wheel_rad[0] * radii[0] * slips[0],
             wheel_rad[1] * radii[1] * slips[1],
         ];
-        let mut travel = vec![Knot {
-            s: 0.0,
-            left_m: 0.0,
-            right_m: 0.0,
-        }];
-        if let Some(wheel) = bump_wheel {
-            // Ten bumps spread evenly along the leg; each costs the wheel
-            // `bump_loss_m` of ground progress over the bump's width.
+        // Ground progress the bumps cost the wheel under them, as a
+        // piecewise-linear function of progress: ten bumps spread evenly
+        // along the leg, each costing `bump_loss_m` over the bump's width.
+        let mut loss = vec![(0.0, 0.0)];
+        if bump_wheel.is_some() {
             let width_s = 0.02 / c.square_side_m;
-            let mut lost = 0.0;
             for i in 0..10 {
                 let centre = (i as f64 + 0.5) / 10.0;
-                for (s, extra) in [
-                    (centre - 0.5 * width_s, 0.0),
-                    (centre + 0.5 * width_s, c.bump_loss_m),
-                ] {
-                    lost += extra;
-                    let mut knot = Knot {
-                        s,
-                        left_m: s * full[0],
-                        right_m: s * full[1],
-                    };
-                    if wheel == 0 {
-                        knot.left_m -= lost;
-                    } else {
-                        knot.right_m -= lost;
-                    }
-                    travel.push(knot);
+                loss.push((centre - 0.5 * width_s, i as f64 * c.bump_loss_m));
+                loss.push((centre + 0.5 * width_s, (i + 1) as f64 * c.bump_loss_m));
+            }
+        }
+        let total_loss = loss.last().map_or(0.0, |&(_, l)| l);
+        loss.push((1.0, total_loss));
+        // Random wheel noise: a random walk of each wheel's travel about
+        // the commanded one, variance k |ds|, on a grid of short segments.
+        let noise = [c.wheel_noise_left_m, c.wheel_noise_right_m];
+        let segments = if noise.iter().any(|&k| k > 0.0) {
+            let longest = full[0].abs().max(full[1].abs());
+            ((longest / NOISE_SEGMENT_M).ceil() as usize).max(1)
+        } else {
+            1
+        };
+        let mut walk = vec![(0.0, [0.0, 0.0])];
+        for j in 1..=segments {
+            let mut last = walk[j - 1].1;
+            for wheel in 0..2 {
+                let variance = noise[wheel] * full[wheel].abs() / segments as f64;
+                if variance > 0.0 {
+                    last[wheel] += self.slip(variance.sqrt()) - 1.0;
                 }
             }
-            let mut last = Knot {
-                s: 1.0,
-                left_m: full[0],
-                right_m: full[1],
-            };
-            if wheel == 0 {
-                last.left_m -= lost;
-            } else {
-                last.right_m -= lost;
-            }
-            travel.push(last);
-        } else {
-            travel.push(Knot {
-                s: 1.0,
-                left_m: full[0],
-                right_m: full[1],
-            });
+            walk.push((j as f64 / segments as f64, last));
         }
+        let mut knots_s: Vec<f64> = loss
+            .iter()
+            .map(|&(s, _)| s)
+            .chain(walk.iter().map(|&(s, _)| s))
+            .collect();
+        knots_s.sort_by(f64::total_cmp);
+        knots_s.dedup();
+        let travel = knots_s
+            .into_iter()
+            .map(|s| {
+                let lost = piecewise_linear(&loss, s, |l| l);
+                let mut wheels = [s * full[0], s * full[1]];
+                for (wheel, value) in wheels.iter_mut().enumerate() {
+                    *value += piecewise_linear(&walk, s, |w| w[wheel]);
+                    if bump_wheel == Some(wheel) {
+                        *value -= lost;
+                    }
+                }
+                Knot {
+                    s,
+                    left_m: wheels[0],
+                    right_m: wheels[1],
+                }
+            })
+            .collect();
         let nominal_radius = 0.5 * c.wheel_diameter_m;
         let distance = wheel_rad[0].abs().max(wheel_rad[1].abs()) * nominal_radius;
         let profile = Trapezoid::new(distance, max_wheel_speed, c.accel_mps2);
@@ -536,6 +575,8 @@ fn check(config: &SimConfig) -> Result<Vec<LapSpec>, String> {
         ("ground_truth_noise_rad", config.ground_truth_noise_rad),
         ("slip_per_leg", config.slip_per_leg),
         ("slip_per_turn", config.slip_per_turn),
+        ("wheel_noise_right_m", config.wheel_noise_right_m),
+        ("wheel_noise_left_m", config.wheel_noise_left_m),
         ("bump_loss_m", config.bump_loss_m),
         ("corner_pause_s", config.corner_pause_s),
         ("lap_pause_s", config.lap_pause_s),

@@ -5,13 +5,14 @@
 
 use std::path::PathBuf;
 
-use crate::umbmark::Scatter;
 use crate::{
     config::{RobotParams, Ros2Params},
     pipeline::{Calibration, SkippedStretch},
+    umbmark::Scatter,
     umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
     },
+    uncertainty::{Ellipse, LapSpread},
 };
 
 /// Version of the report's layout; raised when keys change meaning.
@@ -40,6 +41,9 @@ pub struct Report {
     pub honest: HonestReport,
     /// The extended UMBmark, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
+    /// The random error: wheel noise fitted to the laps' scatter, and how
+    /// many laps fell inside their predicted 95% ellipse.
+    pub random_error: Option<NoiseReport>,
     /// Things the user should know.
     pub warnings: Vec<String>,
 }
@@ -103,6 +107,23 @@ pub struct LapReport {
     pub legs_m: [f64; 4],
     /// Corner turns seen by the nominal odometry, deg.
     pub turns_deg: [f64; 4],
+    /// Predicted 95% ellipse of the return position, lap-start frame.
+    pub ellipse_95: Option<Ellipse>,
+    /// Where the return position fell against it (bump-free laps).
+    pub spread: Option<LapSpread>,
+}
+
+/// The random error of the odometry.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NoiseReport {
+    /// `k_r`: variance of the right wheel's travel per metre, m.
+    pub k_right_m: f64,
+    /// `k_l`: variance of the left wheel's travel per metre, m.
+    pub k_left_m: f64,
+    /// Bump-free laps the fit used.
+    pub laps: usize,
+    /// Share of them whose return position fell inside its 95% ellipse.
+    pub share_inside_95: f64,
 }
 
 /// The UMBmark figures.
@@ -212,6 +233,8 @@ impl Report {
                     error_after: lap.error_after,
                     legs_m: lap.window.legs_m,
                     turns_deg: lap.window.turns_rad.map(f64::to_degrees),
+                    ellipse_95: lap.ellipse_95,
+                    spread: lap.spread,
                 })
                 .collect(),
             skipped: calibration.skipped.clone(),
@@ -242,6 +265,12 @@ impl Report {
                 another_round_advised: calibration.another_round,
             },
             nonsystematic: calibration.nonsystematic,
+            random_error: calibration.wheel_noise.as_ref().map(|fit| NoiseReport {
+                k_right_m: fit.noise.k_right_m,
+                k_left_m: fit.noise.k_left_m,
+                laps: fit.laps,
+                share_inside_95: fit.share_inside_95,
+            }),
             warnings: calibration.warnings.clone(),
         }
     }
