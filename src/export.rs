@@ -23,7 +23,7 @@ use crate::{
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, Result, lap_paths},
+    pipeline::{Calibration, InputResult, Result, lap_ellipses, lap_paths},
     read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
     samples::{EncoderSample, PoseSample, Sample},
@@ -39,6 +39,9 @@ pub const CORRECTED_ODOMETRY_TOPIC: &str = "/umbmark/odometry/corrected";
 pub const RAW_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom_raw";
 /// Topic of the corrected odometry as `nav_msgs/msg/Odometry`, for ROS 2 inputs.
 pub const CORRECTED_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom";
+/// Travel between the predicted 95% ellipses drawn along a lap, m.
+pub const ELLIPSE_SPACING_M: f64 = 0.5;
+
 /// Topic of the laps scene.
 pub const LAPS_TOPIC: &str = "/umbmark/laps";
 /// Topic of the calibration message.
@@ -415,6 +418,7 @@ pub fn write_calibrated(
         options,
     );
 
+    let noise = calibration.wheel_noise.as_ref().map(|fit| fit.noise);
     let mut messages: Vec<Pending<'_>> = Vec::new();
     for &(index, lap) in &laps {
         let frame_id = frame_id.clone();
@@ -423,11 +427,16 @@ pub fn write_calibrated(
             channel: 0,
             data: Box::new(move || {
                 let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
-                let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
+                let [raw, corrected_path] = lap_paths([nominal, corrected], lap)?;
+                let ellipses = match noise {
+                    Some(noise) => lap_ellipses(corrected, lap, noise, ELLIPSE_SPACING_M)?,
+                    None => Vec::new(),
+                };
                 Ok(encode(&render::lap_entity(
                     index + 1,
                     lap,
-                    [&truth, &raw, &corrected],
+                    [&truth, &raw, &corrected_path],
+                    &ellipses,
                     &frame_id,
                 )))
             }),

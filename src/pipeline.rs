@@ -12,6 +12,7 @@ use std::{
     sync::Arc,
 };
 
+use nalgebra::Point2;
 use rayon::prelude::*;
 
 use crate::{
@@ -19,7 +20,10 @@ use crate::{
     config::{self, RawParams, RobotParams},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
-    odometry::{DeadReckoner, NoiseBasis, OdometryParams, integrate, integrate_uncertain},
+    odometry::{
+        DeadReckoner, NoiseBasis, OdometryParams, UncertainReckoner, WheelNoise, integrate,
+        integrate_uncertain,
+    },
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{EncoderSample, PoseSample, Sample},
     spill::{Spill, Spilled},
@@ -648,6 +652,38 @@ pub fn lap_paths<const N: usize>(
             })
             .collect()
     }))
+}
+
+/// Predicted 95% ellipses of a lap's dead reckoning with `params` from its
+/// true start, world frame: one each `spacing_m` of travel and one at the
+/// end, each centred on the dead-reckoned position.
+pub fn lap_ellipses(
+    params: OdometryParams,
+    lap: &MeasuredLap,
+    noise: WheelNoise,
+    spacing_m: f64,
+) -> Result<Vec<(Point2<f64>, Ellipse)>> {
+    let encoders = lap.encoders()?;
+    let start = lap.start_in_world;
+    let mut reckoner = UncertainReckoner::new(params, Pose2::identity());
+    let mut ellipses = Vec::new();
+    let (mut travelled_m, mut next_m) = (0.0, spacing_m);
+    let place = |reckoner: &UncertainReckoner| {
+        let at = start * Point2::from(reckoner.reckoner().pose().translation.vector);
+        let mut ellipse = ellipse_95(reckoner.basis(), noise);
+        ellipse.angle_rad += start.rotation.angle();
+        (at, ellipse)
+    };
+    for sample in &encoders {
+        let step = reckoner.update(sample);
+        travelled_m += step.distance_m.abs();
+        if travelled_m >= next_m {
+            ellipses.push(place(&reckoner));
+            next_m = travelled_m + spacing_m;
+        }
+    }
+    ellipses.push(place(&reckoner));
+    Ok(ellipses)
 }
 
 /// Calibrates from the laps of `inputs` (one run).

@@ -19,6 +19,7 @@ use crate::{
     proto,
     report::json::error_kind_label,
     umbmark::Direction,
+    uncertainty::Ellipse,
     write::{foxglove_timestamp, timestamp},
 };
 
@@ -112,14 +113,49 @@ fn end(path: &[Pose2]) -> Point2<f64> {
         .map_or(Point2::origin(), |p| p.translation.vector.into())
 }
 
+/// Colour of the predicted 95% ellipses.
+pub const ELLIPSE_COLOR: [f64; 4] = [0.55, 0.75, 1.0, 0.8];
+
+/// Points on the outline of a drawn ellipse.
+const ELLIPSE_POINTS: usize = 48;
+
+/// An ellipse (world frame) as a closed line.
+fn ellipse_line(centre: Point2<f64>, ellipse: &Ellipse, thickness: f64) -> LinePrimitive {
+    LinePrimitive {
+        r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
+        pose: at(Point2::origin()),
+        thickness,
+        scale_invariant: false,
+        points: ellipse
+            .outline(centre, 0.0, ELLIPSE_POINTS)
+            .into_iter()
+            .map(point)
+            .collect(),
+        color: color(ELLIPSE_COLOR),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }
+}
+
 /// The scene entity of one lap: its true, raw and corrected paths, its start
-/// and the three end points.
+/// and the three end points, and the predicted 95% ellipses along the
+/// corrected path (world frame, the last one at its end).
 pub fn lap_entity(
     index: usize,
     lap: &MeasuredLap,
     [truth, raw_path, corrected_path]: [&[Pose2]; 3],
+    ellipses: &[(Point2<f64>, Ellipse)],
     frame_id: &str,
 ) -> SceneUpdate {
+    let mut lines = vec![
+        line(truth, TRUTH_COLOR),
+        line(raw_path, RAW_COLOR),
+        line(corrected_path, CORRECTED_COLOR),
+    ];
+    let last = ellipses.len().saturating_sub(1);
+    lines.extend(ellipses.iter().enumerate().map(|(i, (centre, ellipse))| {
+        ellipse_line(*centre, ellipse, if i == last { 0.012 } else { 0.005 })
+    }));
     let start: Point2<f64> = lap.start_in_world.translation.vector.into();
     let error_mm = lap.error.x_m.hypot(lap.error.y_m) * 1e3;
     let after_mm = lap
@@ -134,11 +170,7 @@ pub fn lap_entity(
             lifetime: None,
             frame_locked: false,
             metadata: Vec::new(),
-            lines: vec![
-                line(truth, TRUTH_COLOR),
-                line(raw_path, RAW_COLOR),
-                line(corrected_path, CORRECTED_COLOR),
-            ],
+            lines,
             spheres: vec![
                 sphere(start, 0.06, [1.0, 0.85, 0.2, 1.0]),
                 sphere(

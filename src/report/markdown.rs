@@ -7,7 +7,10 @@
 use std::io::{self, Write};
 
 use super::json::{Report, error_kind_label};
-use crate::umbmark::{Direction, DirectionFigures};
+use crate::{
+    umbmark::{Direction, DirectionFigures},
+    uncertainty::{Ellipse, LapSpread},
+};
 
 fn mm(m: f64) -> String {
     format!("{:.1}", m * 1e3)
@@ -126,6 +129,20 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         )?;
     }
 
+    if let Some(noise) = &report.random_error {
+        writeln!(out, "## Random error\n")?;
+        writeln!(
+            out,
+            "Wheel noise fitted to the scatter of {} laps (variance of a wheel's travel per metre, \
+             Siegwart & Nourbakhsh's model): k_r = {:.3e} m, k_l = {:.3e} m. \
+             {:.0}% of the return positions fell inside their predicted 95% ellipse.\n",
+            noise.laps,
+            noise.k_right_m,
+            noise.k_left_m,
+            noise.share_inside_95 * 100.0
+        )?;
+    }
+
     writeln!(out, "## Centres of gravity\n")?;
     writeln!(
         out,
@@ -159,11 +176,11 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
     writeln!(out, "## Laps\n")?;
     writeln!(
         out,
-        "| lap | input | direction | bumps | start (s) | duration (s) | eps_x (mm) | eps_y (mm) | eps_theta (deg) | after: eps_x (mm) | eps_y (mm) | eps_theta (deg) |"
+        "| lap | input | direction | bumps | start (s) | duration (s) | eps_x (mm) | eps_y (mm) | eps_theta (deg) | after: eps_x (mm) | eps_y (mm) | eps_theta (deg) | 95% ellipse (mm) |"
     )?;
     writeln!(
         out,
-        "|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     )?;
     let t0 = report
         .laps
@@ -175,7 +192,7 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         let after = lap.error_after.unwrap_or_default();
         writeln!(
             out,
-            "| {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {} | {} |",
             lap.index,
             lap.input
                 .file_name()
@@ -189,7 +206,8 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             deg(lap.error.theta_rad),
             mm(after.x_m),
             mm(after.y_m),
-            deg(after.theta_rad)
+            deg(after.theta_rad),
+            ellipse_cell(lap.ellipse_95, lap.spread)
         )?;
     }
     writeln!(out)?;
@@ -220,4 +238,17 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         out,
         "Times are seconds from the first lap's start; errors are `absolute - calculated` in each lap's start frame (x along the first leg, y to the left)."
     )
+}
+
+/// A lap's ellipse: its semi-axes, and whether the return fell inside.
+fn ellipse_cell(ellipse: Option<Ellipse>, spread: Option<LapSpread>) -> String {
+    let Some(e) = ellipse else {
+        return String::new();
+    };
+    let axes = format!("{:.1} x {:.1}", e.semi_major_m * 1e3, e.semi_minor_m * 1e3);
+    match spread {
+        Some(s) if s.inside_95 => format!("{axes}, inside"),
+        Some(_) => format!("{axes}, outside"),
+        None => axes,
+    }
 }

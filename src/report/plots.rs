@@ -2,7 +2,7 @@
 //! `<text>`, so no font files are needed to make them):
 //! `return-errors.svg`, the return positions of the cw and ccw runs before
 //! and after correction with their centres of gravity (Borenstein & Feng's
-//! Fig. 5.10), and `paths.svg`, the true, raw and corrected paths.
+//! Fig. 5.10) and each lap's predicted 95% ellipse, and `paths.svg`, the true, raw and corrected paths.
 //!
 //! In: a [`Report`] and the laps' paths. Out: SVG text.
 
@@ -149,6 +149,14 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
         .iter()
         .flat_map(|s| s.1.iter().copied())
         .chain(centres.iter().map(|c| c.0))
+        .chain(laps.iter().flat_map(|l| {
+            let cg = match l.direction {
+                Direction::Cw => &a.cw,
+                Direction::Ccw => &a.ccw,
+            };
+            let r = l.ellipse_95.map_or(0.0, |e| e.semi_major_m);
+            [-r, r].map(|d| ((cg.x_cg_m + d) * 1e3, (cg.y_cg_m + d) * 1e3))
+        }))
         .chain([(0.0, 0.0)]);
     figure(
         title,
@@ -174,6 +182,38 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
                     .map_err(err)?
                     .label(format!("{label} ({} runs)", points.len()))
                     .legend(move |(x, y)| Circle::new((x, y), 5, style));
+            }
+            // Each lap's predicted 95% ellipse, about its direction's centre
+            // of gravity after correction: where its return should fall.
+            for (direction, color, cg) in
+                [(Direction::Cw, CW, &a.cw), (Direction::Ccw, CCW, &a.ccw)]
+            {
+                let outlines: Vec<Vec<(f64, f64)>> = laps
+                    .iter()
+                    .filter(|l| l.direction == direction)
+                    .filter_map(|l| l.ellipse_95)
+                    .map(|e| {
+                        let mut points: Vec<(f64, f64)> = e
+                            .outline(nalgebra::Point2::new(cg.x_cg_m, cg.y_cg_m), 0.0, 72)
+                            .into_iter()
+                            .map(|p| (p.x * 1e3, p.y * 1e3))
+                            .collect();
+                        points.extend(points.first().copied());
+                        points
+                    })
+                    .collect();
+                let style = color.mix(0.6).stroke_width(1);
+                let drawn = chart
+                    .draw_series(outlines.into_iter().map(|o| PathElement::new(o, style)))
+                    .map_err(err)?;
+                if laps
+                    .iter()
+                    .any(|l| l.direction == direction && l.ellipse_95.is_some())
+                {
+                    drawn
+                        .label(format!("{direction}: predicted 95% ellipses"))
+                        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], style));
+                }
             }
             for (centre, color, label) in centres {
                 chart
