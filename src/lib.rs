@@ -27,6 +27,7 @@ pub mod batch;
 pub mod check;
 pub mod clean;
 pub mod config;
+pub mod exact;
 pub mod export;
 pub mod interrupt;
 pub mod laps;

@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use crate::{
     clean::{CleanOptions, CleanStats, EncoderCleaner},
     config::{self, RawParams, RobotParams},
+    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{
@@ -269,6 +270,9 @@ pub struct Calibration {
     /// The wheel noise fitted to the scatter of the laps, when a direction
     /// has two bump-free laps or more.
     pub wheel_noise: Option<NoiseFit>,
+    /// The exact calibration of the whole laps, or why the laps cannot
+    /// give one.
+    pub exact: std::result::Result<ExactCalibration, ExactError>,
     /// Things the user should know.
     pub warnings: Vec<String>,
 }
@@ -917,7 +921,9 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     );
     // Every lap read back once: corrected in-sample, and out of sample.
     let loo_params = leave_one_out_params(&laps, &robot, square_side_m);
-    let loo_errors: Vec<Option<(Direction, ReturnError)>> = laps
+    // Per lap: its leave-one-out return error, and its track for the exact fit.
+    type ReadBack = (Option<(Direction, ReturnError)>, Option<LapTrack>);
+    let read_back: Vec<ReadBack> = laps
         .par_iter_mut()
         .enumerate()
         .map(|(i, lap)| -> Result<_> {
@@ -926,15 +932,32 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
             lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
             lap.noise_basis = Some(basis);
             let loo = loo_params.as_ref().and_then(|p| p[i]);
-            Ok(loo.map(|params| {
+            let loo = loo.map(|params| {
                 let (calculated, turn) = integrate(params, &encoders);
                 (
                     lap.window.direction,
                     return_error(&lap.absolute_in_lap, &calculated, turn),
                 )
-            }))
+            });
+            let track = if lap.bumps {
+                None
+            } else {
+                let to_lap = lap.start_in_world.inverse();
+                let truth_in_lap = lap
+                    .truth_path()?
+                    .iter()
+                    .map(|s| (s.time_ns, to_lap * s.pose_in_world))
+                    .collect();
+                Some(LapTrack {
+                    direction: lap.window.direction,
+                    encoders,
+                    truth_in_lap,
+                })
+            };
+            Ok((loo, track))
         })
         .collect::<Result<_>>()?;
+    let (loo_errors, tracks): (Vec<_>, Vec<_>) = read_back.into_iter().unzip();
     let loo_of = |d| {
         loo_errors
             .iter()
@@ -972,6 +995,12 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         _ => None,
     };
     let wheel_noise = fit_lap_noise(&mut laps);
+    let start = WheelErrors {
+        e_d: figures.e_d,
+        e_b: figures.e_b,
+        e_s: 1.0,
+    };
+    let exact = exact_calibration(&robot, &laps, tracks, start, square_side_m);
     let bump = |direction| {
         laps.iter()
             .filter(|l| l.bumps && l.window.direction == direction)
@@ -997,7 +1026,86 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         another_round,
         nonsystematic,
         wheel_noise,
+        exact,
         warnings,
+    })
+}
+
+/// The exact calibration and its figures, next to UMBmark's.
+#[derive(Debug, Clone)]
+pub struct ExactCalibration {
+    /// The fit: `E_d`, `E_b`, `E_s` with standard errors.
+    pub fit: ExactFit,
+    /// The corrected parameters it gives.
+    pub correction: Correction,
+    /// UMBmark figures of the laps dead-reckoned with it.
+    pub figures_after: Figures,
+    /// UMBmark figures of each lap dead-reckoned with the fit made without
+    /// it (leave-one-out).
+    pub figures_loo: Figures,
+}
+
+/// Fits the exact calibration to the bump-free laps' `tracks` (one per lap,
+/// `None` for bump laps) and measures it as UMBmark's is measured.
+fn exact_calibration(
+    robot: &RobotParams,
+    laps: &[MeasuredLap],
+    tracks: Vec<Option<LapTrack>>,
+    start: WheelErrors,
+    side_m: f64,
+) -> std::result::Result<ExactCalibration, ExactError> {
+    let (used, tracks): (Vec<&MeasuredLap>, Vec<LapTrack>) = laps
+        .iter()
+        .zip(tracks)
+        .filter_map(|(lap, track)| Some((lap, track?)))
+        .unzip();
+    let fit = exact::fit(robot, &tracks, start, &ExactOptions::default())?;
+    let (c_l, c_r) = fit.errors.factors();
+    let correction = Correction {
+        wheelbase_m: fit.errors.e_b * robot.wheelbase_m,
+        left_wheel_diameter_m: c_l * robot.wheel_diameter_m,
+        right_wheel_diameter_m: c_r * robot.wheel_diameter_m,
+        c_l,
+        c_r,
+    };
+    let error_with = |lap: &MeasuredLap, track: &LapTrack, errors: &WheelErrors| {
+        let (calculated, turn) = integrate(errors.odometry(robot), &track.encoders);
+        (
+            lap.window.direction,
+            return_error(&lap.absolute_in_lap, &calculated, turn),
+        )
+    };
+    let figures_of = |errors: Vec<(Direction, ReturnError)>| {
+        let of = |d| {
+            errors
+                .iter()
+                .filter(|(dir, _)| *dir == d)
+                .map(|(_, e)| *e)
+                .collect::<Vec<_>>()
+        };
+        Figures::compute(
+            &of(Direction::Cw),
+            &of(Direction::Ccw),
+            side_m,
+            correction.wheelbase_m,
+        )
+    };
+    let after = used
+        .par_iter()
+        .zip(&tracks)
+        .map(|(lap, track)| error_with(lap, track, &fit.errors))
+        .collect();
+    let loo = used
+        .par_iter()
+        .zip(&tracks)
+        .zip(&fit.leave_one_out)
+        .map(|((lap, track), errors)| error_with(lap, track, errors))
+        .collect();
+    Ok(ExactCalibration {
+        figures_after: figures_of(after),
+        figures_loo: figures_of(loo),
+        fit,
+        correction,
     })
 }
 

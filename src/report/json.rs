@@ -7,10 +7,11 @@ use std::path::PathBuf;
 
 use crate::{
     config::{RobotParams, Ros2Params},
-    pipeline::{Calibration, SkippedStretch},
-    umbmark::Scatter,
+    exact::{ExactError, WheelErrors},
+    pipeline::{Calibration, ExactCalibration, SkippedStretch},
     umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
+        Scatter,
     },
     uncertainty::{Ellipse, LapSpread},
 };
@@ -41,6 +42,9 @@ pub struct Report {
     pub honest: HonestReport,
     /// The extended UMBmark, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
+    /// The exact calibration of the whole laps (next to UMBmark's), or why
+    /// the laps cannot give one.
+    pub exact: ExactReport,
     /// The random error: wheel noise fitted to the laps' scatter, and how
     /// many laps fell inside their predicted 95% ellipse.
     pub random_error: Option<NoiseReport>,
@@ -111,6 +115,60 @@ pub struct LapReport {
     pub ellipse_95: Option<Ellipse>,
     /// Where the return position fell against it (bump-free laps).
     pub spread: Option<LapSpread>,
+}
+
+/// The exact calibration: `E_d`, `E_b`, `E_s` by non-linear least squares
+/// over the whole laps. Either `refused` is set, or every other key is.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExactReport {
+    /// Why the laps give no exact calibration (e.g. one direction only).
+    pub refused: Option<String>,
+    /// The fitted errors.
+    pub errors: Option<WheelErrors>,
+    /// Their jackknife standard errors over laps.
+    pub standard_errors: Option<WheelErrors>,
+    /// The corrected parameters (diameters relative to the nominal one,
+    /// so they carry `E_s`).
+    pub correction: Option<Correction>,
+    /// E_max,syst of the laps dead-reckoned with the fit, m.
+    pub e_max_syst_after_m: Option<f64>,
+    /// E_max,syst of each lap dead-reckoned with the fit made without it, m.
+    pub e_max_syst_after_loo_m: Option<f64>,
+    /// Root-mean-square position residual along the laps, m.
+    pub rms_residual_m: Option<f64>,
+    /// Ground-truth samples used.
+    pub points: Option<usize>,
+    /// Condition number of the scaled normal equations.
+    pub condition: Option<f64>,
+}
+
+impl ExactReport {
+    fn of(exact: &Result<ExactCalibration, ExactError>) -> Self {
+        match exact {
+            Ok(e) => Self {
+                refused: None,
+                errors: Some(e.fit.errors),
+                standard_errors: Some(e.fit.standard_errors),
+                correction: Some(e.correction),
+                e_max_syst_after_m: Some(e.figures_after.e_max_syst_m),
+                e_max_syst_after_loo_m: Some(e.figures_loo.e_max_syst_m),
+                rms_residual_m: Some(e.fit.rms_residual_m),
+                points: Some(e.fit.points),
+                condition: Some(e.fit.condition),
+            },
+            Err(reason) => Self {
+                refused: Some(reason.to_string()),
+                errors: None,
+                standard_errors: None,
+                correction: None,
+                e_max_syst_after_m: None,
+                e_max_syst_after_loo_m: None,
+                rms_residual_m: None,
+                points: None,
+                condition: None,
+            },
+        }
+    }
 }
 
 /// The random error of the odometry.
@@ -265,6 +323,7 @@ impl Report {
                 another_round_advised: calibration.another_round,
             },
             nonsystematic: calibration.nonsystematic,
+            exact: ExactReport::of(&calibration.exact),
             random_error: calibration.wheel_noise.as_ref().map(|fit| NoiseReport {
                 k_right_m: fit.noise.k_right_m,
                 k_left_m: fit.noise.k_left_m,
