@@ -9,10 +9,9 @@
 //! assumes 1).
 
 use umbmark::{
-    odometry::{OdometryParams, integrate},
-    pipeline::{self, CalibrateOptions, Calibration, Input, return_error},
+    odometry::OdometryParams,
+    pipeline::{self, CalibrateOptions, Calibration, Input},
     simulate::{SimConfig, simulate},
-    umbmark::{Direction, Figures},
     write,
 };
 
@@ -45,24 +44,9 @@ fn config(noise: &str, e_s: f64, seed: u64) -> SimConfig {
 
 /// E_max,syst of `judged`'s laps dead-reckoned with `params`.
 fn e_max_syst(judged: &Calibration, params: OdometryParams) -> f64 {
-    let errors = |d| {
-        judged
-            .laps
-            .iter()
-            .filter(|l| l.window.direction == d)
-            .map(|l| {
-                let (calculated, turn) = integrate(params, &l.encoders().expect("spilled"));
-                return_error(&l.absolute_in_lap, &calculated, turn)
-            })
-            .collect::<Vec<_>>()
-    };
-    Figures::compute(
-        &errors(Direction::Cw),
-        &errors(Direction::Ccw),
-        judged.square_side_m,
-        judged.robot.wheelbase_m,
-    )
-    .e_max_syst_m
+    pipeline::figures_with(judged, params)
+        .expect("laps read back")
+        .e_max_syst_m
 }
 
 fn main() {

@@ -442,3 +442,123 @@ pub fn fit(
         leave_one_out,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulate::{SimConfig, simulate};
+
+    /// One simulated lap as a track: its whole recording, the truth in the
+    /// frame of its first pose.
+    fn track(direction: &str, config: &SimConfig) -> (RobotParams, LapTrack) {
+        let sim = simulate(&SimConfig {
+            laps: direction.to_string(),
+            lap_pause_s: 0.5,
+            ..config.clone()
+        })
+        .unwrap();
+        let start = sim.ground_truth[0].pose_in_world.inverse();
+        let lap = LapTrack {
+            direction: sim.truth.laps[0].direction,
+            encoders: sim.encoders.clone(),
+            truth_in_lap: sim
+                .ground_truth
+                .iter()
+                .map(|s| (s.time_ns, start * s.pose_in_world))
+                .collect(),
+        };
+        (sim.robot, lap)
+    }
+
+    fn laps(directions: &[&str], config: &SimConfig) -> (RobotParams, Vec<LapTrack>) {
+        let mut robot = None;
+        let tracks = directions
+            .iter()
+            .map(|d| {
+                let (r, t) = track(d, config);
+                robot = Some(r);
+                t
+            })
+            .collect();
+        (robot.unwrap(), tracks)
+    }
+
+    #[test]
+    fn noise_free_laps_give_the_true_errors_within_one_percent() {
+        let config = SimConfig {
+            e_d: 1.001,
+            e_b: 1.01,
+            e_s: 0.995,
+            ..SimConfig::default()
+        };
+        let (robot, tracks) = laps(&["cw", "cw", "ccw", "ccw"], &config);
+        let fit = fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default()).unwrap();
+        let e = fit.errors;
+        for (name, fitted, truth) in [
+            ("E_d", e.e_d, 1.001),
+            ("E_b", e.e_b, 1.01),
+            ("E_s", e.e_s, 0.995),
+        ] {
+            let relative = (fitted - 1.0) / (truth - 1.0) - 1.0;
+            assert!(relative.abs() < 0.01, "{name} - 1 off by {relative:e}");
+        }
+        assert_eq!(fit.leave_one_out.len(), 4);
+        assert!(fit.condition < 1e3, "condition {}", fit.condition);
+    }
+
+    #[test]
+    fn laps_of_one_direction_are_refused() {
+        let (robot, tracks) = laps(&["cw", "cw", "cw"], &SimConfig::default());
+        assert_eq!(
+            fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default()),
+            Err(ExactError::OneDirection {
+                only: Direction::Cw
+            })
+        );
+    }
+
+    #[test]
+    fn straight_runs_cannot_show_the_wheelbase() {
+        // Straight runs only: the wheelbase never acts, E_b is free.
+        let config = SimConfig {
+            e_d: 1.001,
+            ..SimConfig::default()
+        };
+        let (robot, mut tracks) = laps(&["cw", "ccw", "cw", "ccw"], &config);
+        for track in &mut tracks {
+            let first = track.encoders[0];
+            for s in &mut track.encoders {
+                s.right_ticks = first.right_ticks + (s.left_ticks - first.left_ticks);
+            }
+            let mut x = 0.0;
+            let mut last = first;
+            track.truth_in_lap = track
+                .encoders
+                .iter()
+                .map(|s| {
+                    x += (s.left_ticks - last.left_ticks) as f64 * 1e-4;
+                    last = *s;
+                    (s.time_ns, pose2(x, 0.0, 0.0))
+                })
+                .collect();
+        }
+        let result = fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default());
+        assert!(
+            matches!(result, Err(ExactError::IllConditioned { .. })),
+            "{result:?}"
+        );
+    }
+
+    #[test]
+    fn laps_without_a_path_are_refused() {
+        let (robot, mut tracks) = laps(&["cw", "ccw", "ccw"], &SimConfig::default());
+        for track in &mut tracks {
+            let (first, last) = (track.truth_in_lap[0], *track.truth_in_lap.last().unwrap());
+            track.truth_in_lap = vec![first, last];
+        }
+        assert_eq!(
+            fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default()),
+            Err(ExactError::NoPath { points: 6 })
+        );
+    }
+}

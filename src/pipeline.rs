@@ -690,6 +690,29 @@ pub fn lap_ellipses(
     Ok(ellipses)
 }
 
+/// UMBmark figures of a calibration's bump-free laps dead-reckoned with
+/// `params`: how another correction (fitted on other runs, say) does on
+/// these laps.
+pub fn figures_with(calibration: &Calibration, params: OdometryParams) -> Result<Figures> {
+    let errors = |direction| -> Result<Vec<ReturnError>> {
+        calibration
+            .laps
+            .iter()
+            .filter(|l| !l.bumps && l.window.direction == direction)
+            .map(|l| {
+                let (calculated, turn) = integrate(params, &l.encoders()?);
+                Ok(return_error(&l.absolute_in_lap, &calculated, turn))
+            })
+            .collect()
+    };
+    Ok(Figures::compute(
+        &errors(Direction::Cw)?,
+        &errors(Direction::Ccw)?,
+        calibration.square_side_m,
+        params.wheelbase_m,
+    ))
+}
+
 /// Calibrates from the laps of `inputs` (one run).
 pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibration> {
     let results: Vec<InputResult> = inputs
