@@ -86,6 +86,16 @@ pub struct RunRow {
     pub e_d: Option<f64>,
     /// `E_b`.
     pub e_b: Option<f64>,
+    /// `E_s` of the exact calibration.
+    pub exact_e_s: Option<f64>,
+    /// `E_max,syst` after the exact calibration by leave-one-out, m.
+    pub exact_e_max_syst_after_loo_m: Option<f64>,
+    /// Why the run has no exact calibration.
+    pub exact_refused: Option<String>,
+    /// The larger of the fitted wheel noises `k_r`, `k_l`, m.
+    pub wheel_noise_m: Option<f64>,
+    /// Share of the laps inside their predicted 95% ellipse.
+    pub share_inside_95: Option<f64>,
     /// The run's report.
     pub report: Option<PathBuf>,
 }
@@ -260,6 +270,11 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             e_max_syst_after_loo_m: None,
             e_d: None,
             e_b: None,
+            exact_e_s: None,
+            exact_e_max_syst_after_loo_m: None,
+            exact_refused: None,
+            wheel_noise_m: None,
+            share_inside_95: None,
             report: None,
         },
         text: String::new(),
@@ -300,6 +315,18 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             e_max_syst_after_loo_m: calibration.figures_loo.map(|f| f.e_max_syst_m),
             e_d: Some(calibration.figures.e_d),
             e_b: Some(calibration.figures.e_b),
+            exact_e_s: calibration.exact.as_ref().ok().map(|e| e.fit.errors.e_s),
+            exact_e_max_syst_after_loo_m: calibration
+                .exact
+                .as_ref()
+                .ok()
+                .map(|e| e.figures_loo.e_max_syst_m),
+            exact_refused: calibration.exact.as_ref().err().map(ToString::to_string),
+            wheel_noise_m: calibration
+                .wheel_noise
+                .as_ref()
+                .map(|f| f.noise.k_right_m.max(f.noise.k_left_m)),
+            share_inside_95: calibration.wheel_noise.as_ref().map(|f| f.share_inside_95),
             report: Some(report_path),
         },
         text: String::from_utf8(text).expect("the summary is UTF-8"),

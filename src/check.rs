@@ -24,6 +24,60 @@ pub struct Verdict {
     pub message: String,
 }
 
+/// Which side of its limit a value must stay on.
+#[derive(Debug, Clone, Copy)]
+enum Bound {
+    AtMost,
+    AtLeast,
+}
+
+/// The verdict of one threshold; a figure the run cannot give fails it.
+fn verdict(
+    run: &str,
+    threshold: &'static str,
+    what: &str,
+    limit: f64,
+    value: Result<f64, String>,
+    bound: Bound,
+) -> Verdict {
+    let (passed, message) = match (&value, bound) {
+        (Err(reason), _) => (
+            false,
+            format!("{run}: {what} is not available ({reason}), so {threshold} = {limit} fails"),
+        ),
+        (Ok(value), Bound::AtMost) if *value <= limit => (
+            true,
+            format!("{run}: {what} = {value} is within {threshold} = {limit}"),
+        ),
+        (Ok(value), Bound::AtMost) => (
+            false,
+            format!(
+                "{run}: {what} = {value} exceeds {threshold} = {limit} by {}",
+                value - limit
+            ),
+        ),
+        (Ok(value), Bound::AtLeast) if *value >= limit => (
+            true,
+            format!("{run}: {what} = {value} is at least {threshold} = {limit}"),
+        ),
+        (Ok(value), Bound::AtLeast) => (
+            false,
+            format!(
+                "{run}: {what} = {value} is below {threshold} = {limit} by {}",
+                limit - value
+            ),
+        ),
+    };
+    Verdict {
+        run: run.to_string(),
+        threshold,
+        limit,
+        value: value.ok(),
+        passed,
+        message,
+    }
+}
+
 /// Checks one run against the thresholds set.
 pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
     let Some(e_max) = row.e_max_syst_m else {
@@ -40,69 +94,86 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
             ),
         }];
     };
-    let mut verdicts = Vec::new();
-    let mut at_most = |threshold: &'static str, what: &str, limit: Option<f64>, value: f64| {
-        let Some(limit) = limit else { return };
-        let passed = value <= limit;
-        let message = if passed {
-            format!(
-                "{}: {what} = {value} is within {threshold} = {limit}",
-                row.name
-            )
-        } else {
-            format!(
-                "{}: {what} = {value} exceeds {threshold} = {limit} by {}",
-                row.name,
-                value - limit
-            )
-        };
-        verdicts.push(Verdict {
-            run: row.name.clone(),
-            threshold,
-            limit,
-            value: Some(value),
-            passed,
-            message,
-        });
+    let t = thresholds;
+    let missing = |what: &str| Err(format!("the run has no {what}"));
+    let loo = row
+        .e_max_syst_after_loo_m
+        .map_or_else(|| missing("leave-one-out figure (fewer than 2 laps a direction)"), Ok);
+    let exact = |value: Option<f64>| {
+        value.ok_or_else(|| {
+            row.exact_refused
+                .clone()
+                .unwrap_or_else(|| "the run has no exact calibration".to_string())
+        })
     };
-    at_most(
-        "max_e_max_syst_m",
-        "E_max,syst (m)",
-        thresholds.max_e_max_syst_m,
-        e_max,
-    );
-    if let Some(after) = row.e_max_syst_after_m {
-        at_most(
+    let noise = |value: Option<f64>| {
+        value.map_or_else(|| missing("wheel-noise fit (fewer than 2 laps a direction)"), Ok)
+    };
+    let limits: [(&'static str, &str, Option<f64>, Result<f64, String>, Bound); 9] = [
+        ("max_e_max_syst_m", "E_max,syst (m)", t.max_e_max_syst_m, Ok(e_max), Bound::AtMost),
+        (
             "max_e_max_syst_after_m",
             "E_max,syst after correction (m)",
-            thresholds.max_e_max_syst_after_m,
-            after,
-        );
-    }
-    if let Some(loo) = row.e_max_syst_after_loo_m {
-        at_most(
+            t.max_e_max_syst_after_m,
+            row.e_max_syst_after_m.map_or_else(|| missing("figure after correction"), Ok),
+            Bound::AtMost,
+        ),
+        (
             "max_e_max_syst_after_loo_m",
             "E_max,syst after correction, leave-one-out (m)",
-            thresholds.max_e_max_syst_after_loo_m,
+            t.max_e_max_syst_after_loo_m,
             loo,
-        );
-    }
-    if let Some(e_d) = row.e_d {
-        at_most(
+            Bound::AtMost,
+        ),
+        (
             "max_ed_deviation",
             "|E_d - 1|",
-            thresholds.max_ed_deviation,
-            (e_d - 1.0).abs(),
-        );
-    }
-    if let Some(e_b) = row.e_b {
-        at_most(
+            t.max_ed_deviation,
+            row.e_d.map(|e| (e - 1.0).abs()).map_or_else(|| missing("E_d"), Ok),
+            Bound::AtMost,
+        ),
+        (
             "max_eb_deviation",
             "|E_b - 1|",
-            thresholds.max_eb_deviation,
-            (e_b - 1.0).abs(),
-        );
-    }
+            t.max_eb_deviation,
+            row.e_b.map(|e| (e - 1.0).abs()).map_or_else(|| missing("E_b"), Ok),
+            Bound::AtMost,
+        ),
+        (
+            "max_exact_e_max_syst_after_loo_m",
+            "E_max,syst after the exact calibration, leave-one-out (m)",
+            t.max_exact_e_max_syst_after_loo_m,
+            exact(row.exact_e_max_syst_after_loo_m),
+            Bound::AtMost,
+        ),
+        (
+            "max_es_deviation",
+            "|E_s - 1| (exact calibration)",
+            t.max_es_deviation,
+            exact(row.exact_e_s.map(|e| (e - 1.0).abs())),
+            Bound::AtMost,
+        ),
+        (
+            "max_wheel_noise_m",
+            "wheel noise max(k_r, k_l) (m)",
+            t.max_wheel_noise_m,
+            noise(row.wheel_noise_m),
+            Bound::AtMost,
+        ),
+        (
+            "min_share_inside_95",
+            "share of laps inside their 95% ellipse",
+            t.min_share_inside_95,
+            noise(row.share_inside_95),
+            Bound::AtLeast,
+        ),
+    ];
+    let mut verdicts: Vec<Verdict> = limits
+        .into_iter()
+        .filter_map(|(threshold, what, limit, value, bound)| {
+            Some(verdict(&row.name, threshold, what, limit?, value, bound))
+        })
+        .collect();
     if let Some(min) = thresholds.min_laps_per_direction {
         let fewest = row.laps_cw.min(row.laps_ccw);
         let passed = fewest >= min as usize;
@@ -149,6 +220,11 @@ mod tests {
             e_max_syst_after_loo_m: Some(0.03),
             e_d: Some(1.001),
             e_b: Some(0.99),
+            exact_e_s: Some(0.997),
+            exact_e_max_syst_after_loo_m: Some(0.01),
+            exact_refused: None,
+            wheel_noise_m: Some(2e-6),
+            share_inside_95: Some(0.9),
             report: None,
         }
     }
@@ -196,6 +272,50 @@ mod tests {
             "{}",
             verdicts[2].message
         );
+    }
+
+    #[test]
+    fn figures_of_issue_9_have_thresholds_and_a_missing_one_fails() {
+        let t = Thresholds {
+            max_exact_e_max_syst_after_loo_m: Some(0.01),
+            max_es_deviation: Some(0.002),
+            max_wheel_noise_m: Some(1e-6),
+            min_share_inside_95: Some(0.9),
+            ..Thresholds::default()
+        };
+        let passed: Vec<_> = evaluate(&row(), &t)
+            .iter()
+            .map(|v| (v.threshold, v.passed))
+            .collect();
+        assert_eq!(
+            passed,
+            [
+                ("max_exact_e_max_syst_after_loo_m", true),
+                ("max_es_deviation", false),
+                ("max_wheel_noise_m", false),
+                ("min_share_inside_95", true)
+            ]
+        );
+        let refused = RunRow {
+            exact_e_s: None,
+            exact_e_max_syst_after_loo_m: None,
+            exact_refused: Some("laps in one direction only (cw)".into()),
+            share_inside_95: Some(0.9 - 1e-12),
+            ..row()
+        };
+        let verdicts = evaluate(&refused, &t);
+        assert!(!verdicts[0].passed && verdicts[0].message.contains("one direction only"));
+        assert!(!verdicts[3].passed && verdicts[3].message.contains("below min_share_inside_95"));
+        // A leave-one-out threshold on a run without that figure fails.
+        let no_loo = RunRow {
+            e_max_syst_after_loo_m: None,
+            ..row()
+        };
+        let loo = Thresholds {
+            max_e_max_syst_after_loo_m: Some(1.0),
+            ..Thresholds::default()
+        };
+        assert!(!evaluate(&no_loo, &loo)[0].passed);
     }
 
     #[test]

@@ -165,6 +165,19 @@ pub struct CheckArgs {
     /// Fewest laps in each direction.
     #[arg(long, value_name = "N")]
     pub min_laps_per_direction: Option<u32>,
+    /// Largest E_max,syst after the exact calibration by leave-one-out, m
+    /// (a run without an exact calibration fails it).
+    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
+    pub max_exact_e_max_syst_after_loo_m: Option<f64>,
+    /// Largest |E_s - 1| of the exact calibration.
+    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
+    pub max_es_deviation: Option<f64>,
+    /// Largest fitted wheel noise k_r or k_l, m.
+    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
+    pub max_wheel_noise_m: Option<f64>,
+    /// Smallest share (0 to 1) of laps inside their predicted 95% ellipse.
+    #[arg(long, value_name = "SHARE", value_parser = share)]
+    pub min_share_inside_95: Option<f64>,
 }
 
 impl From<&CheckArgs> for Thresholds {
@@ -176,7 +189,19 @@ impl From<&CheckArgs> for Thresholds {
             max_ed_deviation: args.max_ed_deviation,
             max_eb_deviation: args.max_eb_deviation,
             min_laps_per_direction: args.min_laps_per_direction,
+            max_exact_e_max_syst_after_loo_m: args.max_exact_e_max_syst_after_loo_m,
+            max_es_deviation: args.max_es_deviation,
+            max_wheel_noise_m: args.max_wheel_noise_m,
+            min_share_inside_95: args.min_share_inside_95,
         }
+    }
+}
+
+fn share(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(value) if (0.0..=1.0).contains(&value) => Ok(value),
+        Ok(value) => Err(format!("{value} is not from 0 to 1")),
+        Err(e) => Err(e.to_string()),
     }
 }
 

@@ -467,6 +467,14 @@ pub struct Thresholds {
     pub max_eb_deviation: Option<f64>,
     /// Fewest laps in each direction.
     pub min_laps_per_direction: Option<u32>,
+    /// Largest `E_max,syst` after the exact calibration by leave-one-out, m.
+    pub max_exact_e_max_syst_after_loo_m: Option<f64>,
+    /// Largest `|E_s - 1|` of the exact calibration.
+    pub max_es_deviation: Option<f64>,
+    /// Largest fitted wheel noise (`k_r` or `k_l`), m.
+    pub max_wheel_noise_m: Option<f64>,
+    /// Smallest share of laps inside their predicted 95% ellipse (0 to 1).
+    pub min_share_inside_95: Option<f64>,
 }
 
 impl Thresholds {
@@ -508,6 +516,12 @@ impl Thresholds {
             max_ed_deviation: over.max_ed_deviation.or(self.max_ed_deviation),
             max_eb_deviation: over.max_eb_deviation.or(self.max_eb_deviation),
             min_laps_per_direction: over.min_laps_per_direction.or(self.min_laps_per_direction),
+            max_exact_e_max_syst_after_loo_m: over
+                .max_exact_e_max_syst_after_loo_m
+                .or(self.max_exact_e_max_syst_after_loo_m),
+            max_es_deviation: over.max_es_deviation.or(self.max_es_deviation),
+            max_wheel_noise_m: over.max_wheel_noise_m.or(self.max_wheel_noise_m),
+            min_share_inside_95: over.min_share_inside_95.or(self.min_share_inside_95),
         }
     }
 
@@ -527,12 +541,25 @@ impl Thresholds {
             ),
             ("max_ed_deviation", self.max_ed_deviation),
             ("max_eb_deviation", self.max_eb_deviation),
+            (
+                "max_exact_e_max_syst_after_loo_m",
+                self.max_exact_e_max_syst_after_loo_m,
+            ),
+            ("max_es_deviation", self.max_es_deviation),
+            ("max_wheel_noise_m", self.max_wheel_noise_m),
         ] {
             if let Some(value) = value
                 && !(value.is_finite() && value >= 0.0)
             {
                 return Err(format!("[check] {key} = {value}: must be a number >= 0"));
             }
+        }
+        if let Some(share) = self.min_share_inside_95
+            && !(0.0..=1.0).contains(&share)
+        {
+            return Err(format!(
+                "[check] min_share_inside_95 = {share}: must be from 0 to 1"
+            ));
         }
         Ok(())
     }
@@ -573,5 +600,8 @@ mod threshold_tests {
         let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmax_ed_deviation = -1\n")
             .unwrap_err();
         assert!(e.to_string().contains("max_ed_deviation"), "{e}");
+        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmin_share_inside_95 = 95\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("from 0 to 1"), "{e}");
     }
 }

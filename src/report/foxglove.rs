@@ -255,6 +255,9 @@ pub fn centres_entity(
 /// The `/umbmark/calibration` message.
 pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Calibration {
     let f = &calibration.figures;
+    let exact = calibration.exact.as_ref();
+    let fit = exact.ok().map(|e| &e.fit);
+    let noise = calibration.wheel_noise.as_ref();
     let c = &calibration.correction;
     proto::Calibration {
         timestamp: Some(timestamp(time_ns)),
@@ -287,6 +290,18 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
             .nonsystematic
             .map_or(0.0, |n| n.e_theta_nonsys_avrg_rad),
         bump_runs: calibration.nonsystematic.map_or(0, |n| n.runs as u32),
+        e_max_syst_after_loo_m: calibration.figures_loo.map_or(0.0, |f| f.e_max_syst_m),
+        exact_refused: exact.err().map(ToString::to_string).unwrap_or_default(),
+        exact_e_d: fit.map_or(0.0, |f| f.errors.e_d),
+        exact_e_b: fit.map_or(0.0, |f| f.errors.e_b),
+        exact_e_s: fit.map_or(0.0, |f| f.errors.e_s),
+        exact_e_d_se: fit.map_or(0.0, |f| f.standard_errors.e_d),
+        exact_e_b_se: fit.map_or(0.0, |f| f.standard_errors.e_b),
+        exact_e_s_se: fit.map_or(0.0, |f| f.standard_errors.e_s),
+        exact_e_max_syst_after_loo_m: exact.ok().map_or(0.0, |e| e.figures_loo.e_max_syst_m),
+        k_right_m: noise.map_or(0.0, |n| n.noise.k_right_m),
+        k_left_m: noise.map_or(0.0, |n| n.noise.k_left_m),
+        share_inside_95: noise.map_or(0.0, |n| n.share_inside_95),
     }
 }
 
@@ -306,6 +321,13 @@ pub fn calibration_metadata(calibration: &Calibration) -> BTreeMap<String, Strin
         ("e_max_syst_after_m", calibration.figures_after.e_max_syst_m),
     ]
     .into_iter()
+    .chain(calibration.exact.as_ref().ok().into_iter().flat_map(|e| {
+        [
+            ("exact_e_d", e.fit.errors.e_d),
+            ("exact_e_b", e.fit.errors.e_b),
+            ("exact_e_s", e.fit.errors.e_s),
+        ]
+    }))
     .map(|(k, v)| (k.to_string(), v.to_string()))
     .collect()
 }

@@ -129,6 +129,54 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         )?;
     }
 
+    writeln!(out, "## Exact calibration\n")?;
+    let x = &report.exact;
+    match (&x.refused, x.errors, x.standard_errors, x.correction) {
+        (None, Some(e), Some(se), Some(c)) => {
+            writeln!(
+                out,
+                "Non-linear least squares of the laps' motions against the ground truth \
+                 (no small-angle approximation; standard errors by jackknife over laps).\n"
+            )?;
+            writeln!(out, "| | UMBmark | exact | standard error |")?;
+            writeln!(out, "|---|---:|---:|---:|")?;
+            writeln!(out, "| E_d | {:.6} | {:.6} | {:.1e} |", u.e_d, e.e_d, se.e_d)?;
+            writeln!(out, "| E_b | {:.6} | {:.6} | {:.1e} |", u.e_b, e.e_b, se.e_b)?;
+            writeln!(out, "| E_s | (not seen) | {:.6} | {:.1e} |", e.e_s, se.e_s)?;
+            writeln!(
+                out,
+                "| wheelbase (mm) | {:.2} | {:.2} | |",
+                report.correction.wheelbase_m * 1e3,
+                c.wheelbase_m * 1e3
+            )?;
+            writeln!(
+                out,
+                "| D_L, D_R (mm) | {:.3}, {:.3} | {:.3}, {:.3} | |",
+                report.correction.left_wheel_diameter_m * 1e3,
+                report.correction.right_wheel_diameter_m * 1e3,
+                c.left_wheel_diameter_m * 1e3,
+                c.right_wheel_diameter_m * 1e3
+            )?;
+            writeln!(
+                out,
+                "| E_max,syst after (mm) | {} | {} | |",
+                mm(report.after_correction.e_max_syst_m),
+                x.e_max_syst_after_m.map_or_else(String::new, mm)
+            )?;
+            writeln!(
+                out,
+                "| E_max,syst after, leave-one-out (mm) | {} | {} | |\n",
+                report.honest.e_max_syst_after_loo_m.map_or_else(String::new, mm),
+                x.e_max_syst_after_loo_m.map_or_else(String::new, mm)
+            )?;
+        }
+        _ => writeln!(
+            out,
+            "None: {}.\n",
+            x.refused.as_deref().unwrap_or("no fit")
+        )?,
+    }
+
     if let Some(noise) = &report.random_error {
         writeln!(out, "## Random error\n")?;
         writeln!(

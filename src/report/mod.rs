@@ -85,6 +85,34 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
             n.runs
         )?;
     }
+    match &calibration.exact {
+        Ok(exact) => {
+            let (e, se) = (&exact.fit.errors, &exact.fit.standard_errors);
+            writeln!(
+                out,
+                "  exact: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6}; E_max,syst {:.1} mm after, {:.1} mm leave-one-out",
+                e.e_d,
+                se.e_d,
+                e.e_b,
+                se.e_b,
+                e.e_s,
+                se.e_s,
+                exact.figures_after.e_max_syst_m * 1e3,
+                exact.figures_loo.e_max_syst_m * 1e3
+            )?;
+        }
+        Err(reason) => writeln!(out, "  exact: none, {reason}")?,
+    }
+    if let Some(fit) = &calibration.wheel_noise {
+        writeln!(
+            out,
+            "  wheel noise: k_r {:.3e} m, k_l {:.3e} m; {:.0}% of {} laps inside their 95% ellipse",
+            fit.noise.k_right_m,
+            fit.noise.k_left_m,
+            fit.share_inside_95 * 100.0,
+            fit.laps
+        )?;
+    }
     for warning in &calibration.warnings {
         writeln!(out, "  warning: {warning}")?;
     }
