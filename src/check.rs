@@ -24,6 +24,16 @@ pub struct Verdict {
     pub message: String,
 }
 
+/// A threshold's key, what it limits, its limit if set, the run's value
+/// (or why it has none) and the side the value must stay on.
+type Limit = (
+    &'static str,
+    &'static str,
+    Option<f64>,
+    Result<f64, String>,
+    Bound,
+);
+
 /// Which side of its limit a value must stay on.
 #[derive(Debug, Clone, Copy)]
 enum Bound {
@@ -96,9 +106,10 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
     };
     let t = thresholds;
     let missing = |what: &str| Err(format!("the run has no {what}"));
-    let loo = row
-        .e_max_syst_after_loo_m
-        .map_or_else(|| missing("leave-one-out figure (fewer than 2 laps a direction)"), Ok);
+    let loo = row.e_max_syst_after_loo_m.map_or_else(
+        || missing("leave-one-out figure (fewer than 2 laps a direction)"),
+        Ok,
+    );
     let exact = |value: Option<f64>| {
         value.ok_or_else(|| {
             row.exact_refused
@@ -107,15 +118,25 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
         })
     };
     let noise = |value: Option<f64>| {
-        value.map_or_else(|| missing("wheel-noise fit (fewer than 2 laps a direction)"), Ok)
+        value.map_or_else(
+            || missing("wheel-noise fit (fewer than 2 laps a direction)"),
+            Ok,
+        )
     };
-    let limits: [(&'static str, &str, Option<f64>, Result<f64, String>, Bound); 9] = [
-        ("max_e_max_syst_m", "E_max,syst (m)", t.max_e_max_syst_m, Ok(e_max), Bound::AtMost),
+    let limits: [Limit; 9] = [
+        (
+            "max_e_max_syst_m",
+            "E_max,syst (m)",
+            t.max_e_max_syst_m,
+            Ok(e_max),
+            Bound::AtMost,
+        ),
         (
             "max_e_max_syst_after_m",
             "E_max,syst after correction (m)",
             t.max_e_max_syst_after_m,
-            row.e_max_syst_after_m.map_or_else(|| missing("figure after correction"), Ok),
+            row.e_max_syst_after_m
+                .map_or_else(|| missing("figure after correction"), Ok),
             Bound::AtMost,
         ),
         (
@@ -129,14 +150,18 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
             "max_ed_deviation",
             "|E_d - 1|",
             t.max_ed_deviation,
-            row.e_d.map(|e| (e - 1.0).abs()).map_or_else(|| missing("E_d"), Ok),
+            row.e_d
+                .map(|e| (e - 1.0).abs())
+                .map_or_else(|| missing("E_d"), Ok),
             Bound::AtMost,
         ),
         (
             "max_eb_deviation",
             "|E_b - 1|",
             t.max_eb_deviation,
-            row.e_b.map(|e| (e - 1.0).abs()).map_or_else(|| missing("E_b"), Ok),
+            row.e_b
+                .map(|e| (e - 1.0).abs())
+                .map_or_else(|| missing("E_b"), Ok),
             Bound::AtMost,
         ),
         (

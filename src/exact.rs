@@ -28,15 +28,96 @@ use crate::{
     umbmark::Direction,
 };
 
-/// One lap as the exact fit sees it.
+/// One lap as the exact fit sees it: a few hundred ground-truth poses and
+/// the encoder samples the dead reckoning needs between them.
 #[derive(Debug, Clone)]
 pub struct LapTrack {
     /// Its direction.
     pub direction: Direction,
-    /// Its encoder samples, from its start to its end.
+    /// Encoder samples, from the lap's start to its end: the two around each
+    /// ground-truth pose used, and enough between them that dead reckoning
+    /// over these alone stays within [`ExactOptions::merge_tolerance_m`] of
+    /// dead reckoning over all.
     pub encoders: Vec<EncoderSample>,
-    /// Ground-truth poses in the lap-start frame, by time.
+    /// Ground-truth poses in the lap-start frame within the encoders' time
+    /// span, by time, at most [`ExactOptions::max_points_per_lap`].
     pub truth_in_lap: Vec<(i64, Pose2)>,
+}
+
+impl LapTrack {
+    /// The track of a lap from all its encoder samples and ground truth
+    /// (lap-start frame, by time); `nominal` is the odometry the merging of
+    /// samples is judged with.
+    pub fn new(
+        direction: Direction,
+        encoders: &[EncoderSample],
+        truth_in_lap: &[(i64, Pose2)],
+        nominal: OdometryParams,
+        options: &ExactOptions,
+    ) -> Self {
+        let truth_in_lap = thin(truth_in_lap, encoders, options);
+        let times: Vec<i64> = truth_in_lap.iter().map(|(t, _)| *t).collect();
+        Self {
+            direction,
+            encoders: keep_samples(encoders, &times, nominal, options.merge_tolerance_m),
+            truth_in_lap,
+        }
+    }
+}
+
+/// The samples of `encoders` to keep: the first and the last, the two
+/// around each of `times`, and between them as few as keep dead reckoning
+/// within `tolerance_m` of its result over every sample (merging samples
+/// turns several integration steps into one).
+pub fn keep_samples(
+    encoders: &[EncoderSample],
+    times: &[i64],
+    odometry: OdometryParams,
+    tolerance_m: f64,
+) -> Vec<EncoderSample> {
+    let n = encoders.len();
+    if n < 3 {
+        return encoders.to_vec();
+    }
+    let mut must_keep = vec![false; n];
+    must_keep[0] = true;
+    must_keep[n - 1] = true;
+    for &t in times {
+        let after = encoders.partition_point(|s| s.time_ns < t).min(n - 1);
+        must_keep[after] = true;
+        must_keep[after.saturating_sub(1)] = true;
+    }
+    let start_at = |i: usize| {
+        let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
+        reckoner.update(&encoders[i]);
+        reckoner
+    };
+    let merged_to = |from: usize, to: usize| {
+        let mut reckoner = start_at(from);
+        reckoner.update(&encoders[to]);
+        reckoner.pose().translation.vector
+    };
+    let mut kept = vec![encoders[0]];
+    let mut run_start = 0;
+    let mut stepwise = start_at(0);
+    for j in 1..n {
+        stepwise.update(&encoders[j]);
+        if j - run_start >= 2 {
+            let drift = (stepwise.pose().translation.vector - merged_to(run_start, j)).norm();
+            if drift > tolerance_m {
+                kept.push(encoders[j - 1]);
+                run_start = j - 1;
+                stepwise = start_at(j - 1);
+                stepwise.update(&encoders[j]);
+            }
+        }
+        if must_keep[j] {
+            kept.push(encoders[j]);
+            run_start = j;
+            stepwise = start_at(j);
+        }
+    }
+    kept
 }
 
 /// The three errors of a differential-drive robot's odometry.
@@ -90,16 +171,23 @@ pub struct ExactOptions {
     /// Ground-truth samples used per lap, evenly spread.
     pub max_points_per_lap: usize,
     /// The fit is refused when the condition number of its normal equations
-    /// (columns scaled to unit length) is above this: the laps do not tell
-    /// the three errors apart.
+    /// is above this: the laps do not tell the three errors apart.
     pub max_condition: f64,
+    /// Encoder samples are merged while dead reckoning over the merged ones
+    /// stays this close to dead reckoning over all, m.
+    pub merge_tolerance_m: f64,
+    /// Most fits for the jackknife: with more laps, they are dealt into
+    /// this many groups and a group is left out at a time.
+    pub max_jackknife_groups: usize,
 }
 
 impl Default for ExactOptions {
     fn default() -> Self {
         Self {
-            max_points_per_lap: 300,
+            max_points_per_lap: 200,
             max_condition: 1e8,
+            merge_tolerance_m: 1e-5,
+            max_jackknife_groups: 10,
         }
     }
 }
@@ -133,10 +221,10 @@ pub enum ExactError {
     },
     /// The normal equations are (nearly) singular.
     #[error(
-        "the laps do not tell E_d, E_b and E_s apart (condition number {condition:.3e} > {max:.0e})"
+        "the laps do not tell E_d, E_b and E_s apart (condition number {condition:.3e} > {max:.0e}, or a fitted error far from 1)"
     )]
     IllConditioned {
-        /// Condition number of the scaled normal equations.
+        /// Condition number of the normal equations.
         condition: f64,
         /// The limit.
         max: f64,
@@ -162,56 +250,74 @@ pub struct ExactFit {
     pub laps: usize,
     /// Ground-truth samples used.
     pub points: usize,
-    /// Condition number of the scaled normal equations at the optimum.
+    /// Condition number of the normal equations at the optimum.
     pub condition: f64,
-    /// Per lap, in the order given: the errors fitted without it.
+    /// Per lap, in the order given: the errors fitted without it (without
+    /// its jackknife group, when the laps are many).
     pub leave_one_out: Vec<WheelErrors>,
+    /// Jackknife groups (the number of laps, up to
+    /// [`ExactOptions::max_jackknife_groups`]).
+    pub jackknife_groups: usize,
 }
 
-/// Relative step of the central differences of the Jacobian.
+/// Errors outside this range are no calibration of a working robot (a
+/// wheel twice the size of the other, say) but a fit that ran off.
+const PLAUSIBLE_ERROR: (f64, f64) = (0.5, 2.0);
+
+/// Relative step of the forward differences of the Jacobian (the
+/// residuals are smooth in the parameters, and of order 1e-3 m: the
+/// truncation error of 1e-6 in a column is far below what moves the fit).
 const JACOBIAN_STEP: f64 = 1e-6;
 
 /// The least-squares problem over a set of laps.
 struct Problem<'a> {
     robot: &'a RobotParams,
-    laps: Vec<(&'a LapTrack, Vec<(i64, Pose2)>)>,
+    laps: Vec<&'a LapTrack>,
     params: Vector3<f64>,
     residuals: Option<DVector<f64>>,
 }
 
 impl<'a> Problem<'a> {
-    fn new(robot: &'a RobotParams, laps: &[&'a LapTrack], options: &ExactOptions) -> Self {
-        let laps = laps
-            .iter()
-            .map(|lap| (*lap, thin(&lap.truth_in_lap, &lap.encoders, options)))
-            .collect();
+    fn new(robot: &'a RobotParams, laps: &[&'a LapTrack]) -> Self {
         Self {
             robot,
-            laps,
+            laps: laps.to_vec(),
             params: WheelErrors::NONE.vector(),
             residuals: None,
         }
     }
 
     fn points(&self) -> usize {
-        self.laps.iter().map(|(_, p)| p.len()).sum()
+        self.laps.iter().map(|l| l.truth_in_lap.len()).sum()
     }
 
     /// Residuals: three per motion between consecutive points.
     fn residual_count(&self) -> usize {
         self.laps
             .iter()
-            .map(|(_, p)| 3 * p.len().saturating_sub(1))
+            .map(|l| 3 * l.truth_in_lap.len().saturating_sub(1))
             .sum()
     }
 
     fn evaluate(&self, params: &Vector3<f64>) -> DVector<f64> {
         let odometry = WheelErrors::from_vector(params).odometry(self.robot);
         let mut out = Vec::with_capacity(self.residual_count());
-        for (lap, points) in &self.laps {
-            lap_residuals(odometry, lap, points, &mut out);
+        for lap in &self.laps {
+            lap_residuals(odometry, lap, &mut out);
         }
         DVector::from_vec(out)
+    }
+}
+
+impl LapTrack {
+    /// The lap's end pose in its start frame and its cumulative heading
+    /// change, dead-reckoned over the kept samples with `odometry`.
+    pub fn end(&self, odometry: OdometryParams) -> (Pose2, f64) {
+        let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
+        for sample in &self.encoders {
+            reckoner.update(sample);
+        }
+        (reckoner.pose(), reckoner.heading_rad())
     }
 }
 
@@ -240,7 +346,7 @@ fn thin(
 /// The dead-reckoned pose at each of `points`' times, interpolated linearly
 /// between encoder samples (the heading unwrapped).
 fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -> Vec<Pose2> {
-    let mut reckoner = DeadReckoner::new(odometry, Pose2::identity());
+    let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
     let mut previous: Option<(i64, Vector3<f64>)> = None;
     let mut next = points.iter().peekable();
     let mut out = Vec::with_capacity(points.len());
@@ -275,12 +381,8 @@ fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -
 /// the wheels' share of it, so that all three are wheel travel in metres).
 /// Motions between samples carry independent noise, where positions along
 /// the lap carry every earlier error.
-fn lap_residuals(
-    odometry: OdometryParams,
-    lap: &LapTrack,
-    points: &[(i64, Pose2)],
-    out: &mut Vec<f64>,
-) {
+fn lap_residuals(odometry: OdometryParams, lap: &LapTrack, out: &mut Vec<f64>) {
+    let points = &lap.truth_in_lap;
     let reckoned = poses_at(odometry, lap, points);
     let half_b = 0.5 * odometry.wheelbase_m;
     for (truth, reckoned) in points.windows(2).zip(reckoned.windows(2)) {
@@ -312,29 +414,26 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
 
     fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U3>> {
         let mut jacobian = OMatrix::<f64, Dyn, U3>::zeros(self.residual_count());
+        let at = self
+            .residuals
+            .clone()
+            .unwrap_or_else(|| self.evaluate(&self.params));
         for k in 0..3 {
             let h = JACOBIAN_STEP * self.params[k].abs().max(1.0);
             let mut up = self.params;
-            let mut down = self.params;
             up[k] += h;
-            down[k] -= h;
-            let column = (self.evaluate(&up) - self.evaluate(&down)) / (2.0 * h);
+            let column = (self.evaluate(&up) - &at) / h;
             jacobian.set_column(k, &column);
         }
         Some(jacobian)
     }
 }
 
-/// Condition number of `J^T J` with the columns of `J` scaled to unit length.
+/// Condition number of `J^T J`. The parameters are ratios near 1, so the
+/// columns are left as they are: a column that is small next to the others
+/// is an error the laps hardly show, which is what the number is to catch.
 fn condition_number(jacobian: &OMatrix<f64, Dyn, U3>) -> f64 {
-    let mut scaled = jacobian.clone();
-    for mut column in scaled.column_iter_mut() {
-        let norm = column.norm();
-        if norm > 0.0 {
-            column /= norm;
-        }
-    }
-    let normal: Matrix3<f64> = scaled.transpose() * &scaled;
+    let normal: Matrix3<f64> = jacobian.transpose() * jacobian;
     let eigen = normal.symmetric_eigenvalues();
     let (min, max) = (eigen.min(), eigen.max());
     if min <= 0.0 { f64::INFINITY } else { max / min }
@@ -345,9 +444,8 @@ fn solve<'a>(
     robot: &'a RobotParams,
     laps: &[&'a LapTrack],
     start: WheelErrors,
-    options: &ExactOptions,
 ) -> Result<(WheelErrors, Problem<'a>), ExactError> {
-    let mut problem = Problem::new(robot, laps, options);
+    let mut problem = Problem::new(robot, laps);
     problem.set_params(&start.vector());
     let (problem, report) = LevenbergMarquardt::new().minimize(problem);
     if !report.termination.was_successful() {
@@ -384,20 +482,24 @@ pub fn fit(
         return Err(ExactError::TooFewLaps { laps: laps.len() });
     }
     let all: Vec<&LapTrack> = laps.iter().collect();
-    let probe = Problem::new(robot, &all, options);
+    let probe = Problem::new(robot, &all);
     let points = probe.points();
     // A path needs several samples per leg, not only the two ends.
     if points < 10 * laps.len() {
         return Err(ExactError::NoPath { points });
     }
-    let (errors, problem) = solve(robot, &all, start, options)?;
+    let (errors, problem) = solve(robot, &all, start)?;
     let jacobian = problem
         .jacobian()
         .ok_or_else(|| ExactError::NoConvergence {
             reason: "no Jacobian at the optimum".to_string(),
         })?;
     let condition = condition_number(&jacobian);
-    if condition.is_nan() || condition > options.max_condition {
+    // An error the laps cannot see may also wander off while the others fit.
+    let plausible = [errors.e_d, errors.e_b, errors.e_s]
+        .iter()
+        .all(|e| (PLAUSIBLE_ERROR.0..=PLAUSIBLE_ERROR.1).contains(e));
+    if !plausible || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
             condition,
             max: options.max_condition,
@@ -406,23 +508,28 @@ pub fn fit(
     let residuals = problem.residuals.clone().unwrap_or_default();
     let rms_residual_m = (residuals.norm_squared() / (residuals.len() / 3).max(1) as f64).sqrt();
 
-    let leave_one_out: Vec<WheelErrors> = (0..laps.len())
+    // Jackknife over groups of laps (each lap its own group when there are
+    // few): the fit without each group; the spread of those fits gives the
+    // standard errors, and each lap's group-out fit is out of sample for it.
+    let groups = laps.len().min(options.max_jackknife_groups.max(2));
+    let group_fits: Vec<WheelErrors> = (0..groups)
         .into_par_iter()
-        .map(|skip| {
+        .map(|group| {
             let others: Vec<&LapTrack> = laps
                 .iter()
                 .enumerate()
-                .filter(|(i, _)| *i != skip)
+                .filter(|(i, _)| i % groups != group)
                 .map(|(_, l)| l)
                 .collect();
-            solve(robot, &others, errors, options).map(|(e, _)| e)
+            solve(robot, &others, errors).map(|(e, _)| e)
         })
         .collect::<Result<_, _>>()?;
-    let n = laps.len() as f64;
+    let leave_one_out: Vec<WheelErrors> = (0..laps.len()).map(|i| group_fits[i % groups]).collect();
+    let g = groups as f64;
     let jackknife = |f: fn(&WheelErrors) -> f64| {
-        let mean = leave_one_out.iter().map(f).sum::<f64>() / n;
-        ((n - 1.0) / n
-            * leave_one_out
+        let mean = group_fits.iter().map(f).sum::<f64>() / g;
+        ((g - 1.0) / g
+            * group_fits
                 .iter()
                 .map(|e| (f(e) - mean).powi(2))
                 .sum::<f64>())
@@ -440,6 +547,7 @@ pub fn fit(
         points,
         condition,
         leave_one_out,
+        jackknife_groups: groups,
     })
 }
 
@@ -458,15 +566,18 @@ mod tests {
         })
         .unwrap();
         let start = sim.ground_truth[0].pose_in_world.inverse();
-        let lap = LapTrack {
-            direction: sim.truth.laps[0].direction,
-            encoders: sim.encoders.clone(),
-            truth_in_lap: sim
-                .ground_truth
-                .iter()
-                .map(|s| (s.time_ns, start * s.pose_in_world))
-                .collect(),
-        };
+        let truth: Vec<_> = sim
+            .ground_truth
+            .iter()
+            .map(|s| (s.time_ns, start * s.pose_in_world))
+            .collect();
+        let lap = LapTrack::new(
+            sim.truth.laps[0].direction,
+            &sim.encoders,
+            &truth,
+            OdometryParams::nominal(&sim.robot),
+            &ExactOptions::default(),
+        );
         (sim.robot, lap)
     }
 
@@ -504,6 +615,63 @@ mod tests {
         }
         assert_eq!(fit.leave_one_out.len(), 4);
         assert!(fit.condition < 1e3, "condition {}", fit.condition);
+    }
+
+    #[test]
+    fn merged_samples_dead_reckon_like_all_of_them() {
+        let config = SimConfig {
+            e_d: 1.001,
+            e_b: 1.01,
+            encoder_hz: 1000.0,
+            wheel_noise_right_m: 1e-6,
+            wheel_noise_left_m: 1e-6,
+            ..SimConfig::default()
+        };
+        let sim = simulate(&SimConfig {
+            laps: "cw".into(),
+            ..config
+        })
+        .unwrap();
+        let truth: Vec<_> = sim
+            .ground_truth
+            .iter()
+            .map(|s| (s.time_ns, s.pose_in_world))
+            .collect();
+        let nominal = OdometryParams::nominal(&sim.robot);
+        let options = ExactOptions::default();
+        let track = LapTrack::new(Direction::Cw, &sim.encoders, &truth, nominal, &options);
+        // Judged with other parameters than the merging was.
+        let other = WheelErrors {
+            e_d: 1.002,
+            e_b: 0.99,
+            e_s: 1.01,
+        }
+        .odometry(&sim.robot);
+        let end = |samples: &[EncoderSample]| {
+            let mut reckoner = DeadReckoner::with_exact_arcs(other, Pose2::identity());
+            for sample in samples {
+                reckoner.update(sample);
+            }
+            reckoner.pose().translation.vector
+        };
+        let gap = (end(&sim.encoders) - end(&track.encoders)).norm();
+        // The midpoint rule over every sample agrees with the arcs too.
+        let (midpoint, _) = crate::odometry::integrate(other, &sim.encoders);
+        assert!((midpoint.translation.vector - end(&sim.encoders)).norm() < 1e-6);
+        assert!(
+            track.encoders.len() * 10 < sim.encoders.len(),
+            "{} of {} samples kept",
+            track.encoders.len(),
+            sim.encoders.len()
+        );
+        // Step by step, the integer counts of an on-the-spot turn alternate
+        // (9 and -10 ticks, then 10 and -9) and make the centre wobble by
+        // half a tick; merged steps do not follow the wobble. That, not the
+        // merge tolerance, sets the 0.1 mm between the two (a hundredth of
+        // the tolerance leaves it as it is).
+        assert!(gap < 2e-4, "lap ends {gap:e} m apart");
+        let points = track.truth_in_lap.len();
+        assert!((options.max_points_per_lap / 2..=options.max_points_per_lap).contains(&points));
     }
 
     #[test]

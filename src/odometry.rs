@@ -91,6 +91,7 @@ pub struct DeadReckoner {
     y_m: f64,
     heading_rad: f64,
     last: Option<EncoderSample>,
+    exact_arcs: bool,
 }
 
 impl DeadReckoner {
@@ -102,6 +103,19 @@ impl DeadReckoner {
             y_m: start.translation.y,
             heading_rad: start.rotation.angle(),
             last: None,
+            exact_arcs: false,
+        }
+    }
+
+    /// Like [`DeadReckoner::new`], but each step moves along the exact
+    /// circular arc its wheel travels describe (chord `ds sinc(dtheta/2)`
+    /// instead of the midpoint rule's `ds`). Steps whose wheels travel in the
+    /// same ratio then compose exactly: one step over many samples of an arc
+    /// gives what the samples give.
+    pub fn with_exact_arcs(params: OdometryParams, start: Pose2) -> Self {
+        Self {
+            exact_arcs: true,
+            ..Self::new(params, start)
         }
     }
 
@@ -118,8 +132,16 @@ impl DeadReckoner {
             turn_rad: (right_m - left_m) / self.params.wheelbase_m,
         };
         let (sin, cos) = (self.heading_rad + 0.5 * step.turn_rad).sin_cos();
-        self.x_m += step.distance_m * cos;
-        self.y_m += step.distance_m * sin;
+        let half = 0.5 * step.turn_rad;
+        let chord_m = if !self.exact_arcs {
+            step.distance_m
+        } else if half.abs() < 1e-4 {
+            step.distance_m * (1.0 - half * half / 6.0)
+        } else {
+            step.distance_m * half.sin() / half
+        };
+        self.x_m += chord_m * cos;
+        self.y_m += chord_m * sin;
         self.heading_rad += step.turn_rad;
         step
     }

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::{
     clean::{CleanOptions, CleanStats, EncoderCleaner},
     config::{self, RawParams, RobotParams},
-    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
+    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors, keep_samples},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{
@@ -944,6 +944,8 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     );
     // Every lap read back once: corrected in-sample, and out of sample.
     let loo_params = leave_one_out_params(&laps, &robot, square_side_m);
+    let nominal = OdometryParams::nominal(&robot);
+    let exact_options = ExactOptions::default();
     // Per lap: its leave-one-out return error, and its track for the exact fit.
     type ReadBack = (Option<(Direction, ReturnError)>, Option<LapTrack>);
     let read_back: Vec<ReadBack> = laps
@@ -951,9 +953,8 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         .enumerate()
         .map(|(i, lap)| -> Result<_> {
             let encoders = lap.encoders()?;
-            let (calculated, turn, basis) = integrate_uncertain(corrected, &encoders);
+            let (calculated, turn) = integrate(corrected, &encoders);
             lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
-            lap.noise_basis = Some(basis);
             let loo = loo_params.as_ref().and_then(|p| p[i]);
             let loo = loo.map(|params| {
                 let (calculated, turn) = integrate(params, &encoders);
@@ -963,19 +964,26 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                 )
             });
             let track = if lap.bumps {
+                // The covariance needs no step on its own: merged samples do.
+                let kept = keep_samples(&encoders, &[], nominal, exact_options.merge_tolerance_m);
+                lap.noise_basis = Some(integrate_uncertain(corrected, &kept).2);
                 None
             } else {
                 let to_lap = lap.start_in_world.inverse();
-                let truth_in_lap = lap
+                let truth_in_lap: Vec<_> = lap
                     .truth_path()?
                     .iter()
                     .map(|s| (s.time_ns, to_lap * s.pose_in_world))
                     .collect();
-                Some(LapTrack {
-                    direction: lap.window.direction,
-                    encoders,
-                    truth_in_lap,
-                })
+                let track = LapTrack::new(
+                    lap.window.direction,
+                    &encoders,
+                    &truth_in_lap,
+                    nominal,
+                    &exact_options,
+                );
+                lap.noise_basis = Some(integrate_uncertain(corrected, &track.encoders).2);
+                Some(track)
             };
             Ok((loo, track))
         })
@@ -1092,7 +1100,7 @@ fn exact_calibration(
         c_r,
     };
     let error_with = |lap: &MeasuredLap, track: &LapTrack, errors: &WheelErrors| {
-        let (calculated, turn) = integrate(errors.odometry(robot), &track.encoders);
+        let (calculated, turn) = track.end(errors.odometry(robot));
         (
             lap.window.direction,
             return_error(&lap.absolute_in_lap, &calculated, turn),

@@ -138,7 +138,7 @@ pub struct ExactReport {
     pub rms_residual_m: Option<f64>,
     /// Ground-truth samples used.
     pub points: Option<usize>,
-    /// Condition number of the scaled normal equations.
+    /// Condition number of the normal equations.
     pub condition: Option<f64>,
 }
 

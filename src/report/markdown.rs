@@ -140,8 +140,16 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             )?;
             writeln!(out, "| | UMBmark | exact | standard error |")?;
             writeln!(out, "|---|---:|---:|---:|")?;
-            writeln!(out, "| E_d | {:.6} | {:.6} | {:.1e} |", u.e_d, e.e_d, se.e_d)?;
-            writeln!(out, "| E_b | {:.6} | {:.6} | {:.1e} |", u.e_b, e.e_b, se.e_b)?;
+            writeln!(
+                out,
+                "| E_d | {:.6} | {:.6} | {:.1e} |",
+                u.e_d, e.e_d, se.e_d
+            )?;
+            writeln!(
+                out,
+                "| E_b | {:.6} | {:.6} | {:.1e} |",
+                u.e_b, e.e_b, se.e_b
+            )?;
             writeln!(out, "| E_s | (not seen) | {:.6} | {:.1e} |", e.e_s, se.e_s)?;
             writeln!(
                 out,
@@ -166,15 +174,14 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             writeln!(
                 out,
                 "| E_max,syst after, leave-one-out (mm) | {} | {} | |\n",
-                report.honest.e_max_syst_after_loo_m.map_or_else(String::new, mm),
+                report
+                    .honest
+                    .e_max_syst_after_loo_m
+                    .map_or_else(String::new, mm),
                 x.e_max_syst_after_loo_m.map_or_else(String::new, mm)
             )?;
         }
-        _ => writeln!(
-            out,
-            "None: {}.\n",
-            x.refused.as_deref().unwrap_or("no fit")
-        )?,
+        _ => writeln!(out, "None: {}.\n", x.refused.as_deref().unwrap_or("no fit"))?,
     }
 
     if let Some(noise) = &report.random_error {
@@ -182,11 +189,11 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         writeln!(
             out,
             "Wheel noise fitted to the scatter of {} laps (variance of a wheel's travel per metre, \
-             Siegwart & Nourbakhsh's model): k_r = {:.3e} m, k_l = {:.3e} m. \
+             Siegwart & Nourbakhsh's model): k_r = {} m, k_l = {} m. \
              {:.0}% of the return positions fell inside their predicted 95% ellipse.\n",
             noise.laps,
-            noise.k_right_m,
-            noise.k_left_m,
+            Sci(noise.k_right_m),
+            Sci(noise.k_left_m),
             noise.share_inside_95 * 100.0
         )?;
     }
@@ -298,5 +305,18 @@ fn ellipse_cell(ellipse: Option<Ellipse>, spread: Option<LapSpread>) -> String {
         Some(s) if s.inside_95 => format!("{axes}, inside"),
         Some(_) => format!("{axes}, outside"),
         None => axes,
+    }
+}
+
+/// A number in scientific notation with four digits, and 0 as `0`.
+struct Sci(f64);
+
+impl std::fmt::Display for Sci {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0 == 0.0 {
+            f.write_str("0")
+        } else {
+            write!(f, "{:.3e}", self.0)
+        }
     }
 }
