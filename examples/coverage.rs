@@ -29,6 +29,7 @@ fn main() {
     let mut in_sample = (0, 0);
     let mut held_out = (0, 0);
     let mut fitted_sum = Vec::new();
+    let mut right_share = Vec::new();
     let mut previous: Option<Calibration> = None;
     for seed in 1..=runs {
         let config = SimConfig {
@@ -50,6 +51,7 @@ fn main() {
         .expect("calibrated");
         let fit = calibration.wheel_noise.as_ref().expect("a noise fit");
         fitted_sum.push(fit.noise.k_right_m + fit.noise.k_left_m);
+        right_share.push(fit.noise.k_right_m / (fit.noise.k_right_m + fit.noise.k_left_m));
         for lap in &calibration.laps {
             let spread = lap.spread.expect("bump-free laps have a spread");
             in_sample.0 += usize::from(spread.inside_95);
@@ -75,11 +77,20 @@ fn main() {
         previous = Some(calibration);
     }
     fitted_sum.sort_by(f64::total_cmp);
+    right_share.sort_by(f64::total_cmp);
+    let quartile = |q: usize| right_share[(right_share.len() - 1) * q / 4];
     let share = |(inside, all): (usize, usize)| inside as f64 / all as f64 * 100.0;
     println!(
         "{runs} runs, k_r {k_right:e} m, k_l {k_left:e} m; fitted k_r + k_l: median {:.3e} m (true {:.3e})",
         fitted_sum[fitted_sum.len() / 2],
         k_right + k_left
+    );
+    println!(
+        "share of the fitted noise on the right wheel: quartiles {:.2}, {:.2}, {:.2} (true {:.2})",
+        quartile(1),
+        quartile(2),
+        quartile(3),
+        k_right / (k_right + k_left)
     );
     println!(
         "inside their 95% ellipse: in-sample {:.1}% of {} laps, held-out {:.1}% of {} laps",

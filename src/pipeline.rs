@@ -660,7 +660,8 @@ pub fn lap_paths<const N: usize>(
 
 /// Predicted 95% ellipses of a lap's dead reckoning with `params` from its
 /// true start, world frame: one each `spacing_m` of travel and one at the
-/// end, each centred on the dead-reckoned position.
+/// end (the lap's own [`MeasuredLap::ellipse_95`] when it has one), each
+/// centred on the dead-reckoned position.
 pub fn lap_ellipses(
     params: OdometryParams,
     lap: &MeasuredLap,
@@ -686,7 +687,15 @@ pub fn lap_ellipses(
             next_m = travelled_m + spacing_m;
         }
     }
-    ellipses.push(place(&reckoner));
+    // The end's ellipse is the lap's own (the report's).
+    let (at, mut ellipse) = place(&reckoner);
+    if let Some(own) = lap.ellipse_95 {
+        ellipse = Ellipse {
+            angle_rad: own.angle_rad + start.rotation.angle(),
+            ..own
+        };
+    }
+    ellipses.push((at, ellipse));
     Ok(ellipses)
 }
 

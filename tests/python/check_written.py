@@ -22,11 +22,14 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.json_format import MessageToDict
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
+
+LINE_STRIP, LINE_LOOP = LinePrimitive.LINE_STRIP, LinePrimitive.LINE_LOOP
 
 ROOT = Path(__file__).resolve().parents[2]
 FAILURES = []
@@ -104,6 +107,7 @@ def check_new_messages(source, written, report, closer):
     odometry = {"/umbmark/odometry/raw": {}, "/umbmark/odometry/corrected": {}}
     truth = []
     scene_ids = set()
+    lap_ellipses = {}
     factory = DecoderFactory()
     with open(written, "rb") as f:
         reader = make_reader(f)
@@ -128,7 +132,11 @@ def check_new_messages(source, written, report, closer):
                     scene_ids.update(e.id for e in decoded.entities)
                     for e in decoded.entities:
                         if e.id.startswith("lap-"):
-                            check(len(e.lines) == 3 and all(len(l.points) > 10 for l in e.lines), f"{name}: {e.id} paths")
+                            paths = [l for l in e.lines if l.type == LINE_STRIP]
+                            check(len(paths) == 3 and all(len(l.points) > 10 for l in paths), f"{name}: {e.id} paths")
+                            loops = [l for l in e.lines if l.type == LINE_LOOP]
+                            if loops:
+                                lap_ellipses[int(e.id[4:])] = [(p.x, p.y) for p in loops[-1].points]
                 else:
                     check(abs(decoded.e_d - report["umbmark"]["e_d"]) < 1e-15
                           and abs(decoded.wheelbase_m - report["correction"]["wheelbase_m"]) < 1e-15,
@@ -137,6 +145,25 @@ def check_new_messages(source, written, report, closer):
                 t = decoded.timestamp.seconds * 1_000_000_000 + decoded.timestamp.nanos
                 truth.append((t, (decoded.pose.position.x, decoded.pose.position.y)))
     laps = [lap for lap in report["laps"] if lap["input"] == str(source)]
+    for lap in laps:
+        # The ellipse drawn at the lap's end is the report's, centred on the
+        # corrected odometry's end.
+        ellipse = lap.get("ellipse_95")
+        if ellipse is None:
+            continue
+        points = lap_ellipses.get(lap["index"])
+        check(points is not None, f"{name}: no ellipse at lap {lap['index']}'s end")
+        if points is None:
+            continue
+        centre = (sum(p[0] for p in points) / len(points), sum(p[1] for p in points) / len(points))
+        radii = [math.dist(p, centre) for p in points]
+        check(abs(max(radii) - ellipse["semi_major_m"]) < 1e-9 * max(1.0, ellipse["semi_major_m"])
+              and abs(min(radii) - ellipse["semi_minor_m"]) < 1e-9 * max(1.0, ellipse["semi_major_m"]),
+              f"{name}: lap {lap['index']} ellipse axes {max(radii)}, {min(radii)} against {ellipse}")
+        end = lap["end_time_ns"]
+        if end in odometry["/umbmark/odometry/corrected"]:
+            check(math.dist(centre, odometry["/umbmark/odometry/corrected"][end]) < 1e-6,
+                  f"{name}: lap {lap['index']} ellipse not at the corrected odometry's end")
     check(scene_ids >= {f"lap-{lap['index']}" for lap in laps} | {"centres-of-gravity"}, f"{name}: scene entities {scene_ids}")
     raw, corrected = odometry["/umbmark/odometry/raw"], odometry["/umbmark/odometry/corrected"]
     for lap in laps:
@@ -154,7 +181,9 @@ def check_new_messages(source, written, report, closer):
         if closer and not lap["bumps"]:
             check(d_corrected < d_raw, f"{name}: lap {lap['index']} corrected {d_corrected} not closer than {d_raw}")
     closer_note = ", corrected closer to the truth" if closer else ""
-    print(f"{name}: {len(laps)} laps: odometry ends agree with the report{closer_note}")
+    ellipses = sum(1 for lap in laps if lap.get("ellipse_95") is not None and lap["index"] in lap_ellipses)
+    print(f"{name}: {len(laps)} laps: odometry ends agree with the report{closer_note}; "
+          f"{ellipses} end ellipses match the report's")
 
 
 def main(binary):
