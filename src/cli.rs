@@ -241,6 +241,10 @@ pub struct CorrectArgs {
     /// The `report.json` of an earlier `umbmark calibrate`.
     #[arg(long, value_name = "REPORT.json")]
     pub calibration: PathBuf,
+    /// Apply the report's exact calibration (E_d, E_b and E_s) instead of
+    /// UMBmark's correction.
+    #[arg(long)]
+    pub exact: bool,
     /// Recordings to correct; each gets `<out>/<stem>/<stem>.umbmark.mcap`.
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,

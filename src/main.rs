@@ -269,6 +269,21 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
     let report: Report = serde_json::from_str(&text)
         .with_context(|| format!("{} is not an umbmark report", args.calibration.display()))?;
     let robot = report.robot.params();
+    let correction = if args.exact {
+        report.exact.correction.with_context(|| {
+            format!(
+                "{} has no exact calibration: {}",
+                args.calibration.display(),
+                report
+                    .exact
+                    .refused
+                    .as_deref()
+                    .unwrap_or("it was written by an older umbmark")
+            )
+        })?
+    } else {
+        report.correction
+    };
     let select = SelectOptions::from(&args.topics);
     let mut all_inputs = args.inputs.clone();
     all_inputs.push(args.calibration.clone());
@@ -282,7 +297,7 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
             export::write_corrected(
                 input,
                 &robot,
-                &report.correction,
+                &correction,
                 &select,
                 &destination,
                 &all_inputs,

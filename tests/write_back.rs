@@ -159,6 +159,47 @@ fn correct_applies_an_earlier_calibration_to_another_recording() {
     ]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("umbmark-bumps.mcap"));
+
+    // Issue 9: `--exact` applies the exact calibration instead, a report
+    // without one is refused with its reason.
+    let exact = umbmark(&[
+        "correct",
+        "--exact",
+        "--calibration",
+        report.to_str().unwrap(),
+        target.to_str().unwrap(),
+        "--out",
+        out.join("exact").to_str().unwrap(),
+    ]);
+    assert_eq!(exact.status.code(), Some(0));
+    let exact_written = out.join("exact/umbmark-bumps/umbmark-bumps.umbmark.mcap");
+    assert_ne!(
+        std::fs::read(&exact_written).unwrap(),
+        std::fs::read(&written).unwrap()
+    );
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    json["exact"] = serde_json::json!({ "refused": "laps in one direction only (cw)" });
+    let refused = out.join("refused.json");
+    std::fs::write(&refused, json.to_string()).unwrap();
+    let none = umbmark(&[
+        "correct",
+        "--exact",
+        "--calibration",
+        refused.to_str().unwrap(),
+        target.to_str().unwrap(),
+        "--out",
+        out.join("none").to_str().unwrap(),
+    ]);
+    assert_eq!(none.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&none.stderr);
+    assert!(
+        stderr.contains("no exact calibration") && stderr.contains("one direction only"),
+        "{stderr}"
+    );
+    assert!(
+        !out.join("none").exists() || std::fs::read_dir(out.join("none")).unwrap().count() == 0
+    );
 }
 
 #[test]

@@ -43,10 +43,12 @@ pub struct Report {
     /// The extended UMBmark, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
     /// The exact calibration of the whole laps (next to UMBmark's), or why
-    /// the laps cannot give one.
+    /// the laps cannot give one (absent in reports of older versions).
+    #[serde(default)]
     pub exact: ExactReport,
     /// The random error: wheel noise fitted to the laps' scatter, and how
     /// many laps fell inside their predicted 95% ellipse.
+    #[serde(default)]
     pub random_error: Option<NoiseReport>,
     /// Things the user should know.
     pub warnings: Vec<String>,
@@ -112,14 +114,16 @@ pub struct LapReport {
     /// Corner turns seen by the nominal odometry, deg.
     pub turns_deg: [f64; 4],
     /// Predicted 95% ellipse of the return position, lap-start frame.
+    #[serde(default)]
     pub ellipse_95: Option<Ellipse>,
     /// Where the return position fell against it (bump-free laps).
+    #[serde(default)]
     pub spread: Option<LapSpread>,
 }
 
 /// The exact calibration: `E_d`, `E_b`, `E_s` by non-linear least squares
 /// over the whole laps. Either `refused` is set, or every other key is.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ExactReport {
     /// Why the laps give no exact calibration (e.g. one direction only).
     pub refused: Option<String>,
