@@ -368,20 +368,26 @@ fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::R
     writeln!(out, "# UMBmark summary\n")?;
     writeln!(
         out,
-        "| run | laps cw | laps ccw | E_max,syst (mm) | after (mm) | E_d | E_b | status | note |"
+        "| run | laps cw | laps ccw | E_max,syst (mm) | after (mm) | after, leave-one-out (mm) | E_d | E_b | exact: E_s | exact: after, leave-one-out (mm) | status | note |"
     )?;
-    writeln!(out, "|---|---:|---:|---:|---:|---:|---:|---|---|")?;
+    writeln!(
+        out,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"
+    )?;
     for row in rows {
         writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             row.name,
             row.laps_cw,
             row.laps_ccw,
             mm(row.e_max_syst_m),
             mm(row.e_max_syst_after_m),
+            mm(row.e_max_syst_after_loo_m),
             ratio(row.e_d),
             ratio(row.e_b),
+            ratio(row.exact_e_s),
+            mm(row.exact_e_max_syst_after_loo_m),
             match row.status {
                 Status::Ok => "ok",
                 Status::Partial => "partial",

@@ -15,7 +15,7 @@ use umbmark::{
 #[derive(Debug, Parser)]
 #[command(name = "umbmark", version, about, long_about = None)]
 pub struct Cli {
-    /// More diagnostics on stderr (-v, -vv).
+    /// More diagnostics on stderr (-v, -vv, -vvv).
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub verbose: u8,
     /// Only errors on stderr.

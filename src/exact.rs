@@ -7,14 +7,18 @@
 //! errors, or the reason the laps cannot tell them ([`ExactError`]).
 //!
 //! The fit is non-linear least squares (Levenberg-Marquardt, the
-//! `levenberg-marquardt` crate) of the dead-reckoned position against the
-//! ground truth at up to [`ExactOptions::max_points_per_lap`] ground-truth
-//! samples of every lap, each lap dead-reckoned from its true start. The
-//! residuals of one lap are correlated (the error of a pose carries into
-//! every later one), so the textbook `(J^T J)^-1` standard errors would be
-//! far too small; the standard errors are the jackknife's over laps instead,
-//! whose leave-one-lap-out fits also give out-of-sample parameters for
-//! each lap.
+//! `levenberg-marquardt` crate). Its residuals are, for each pair of
+//! consecutive ground-truth samples of a lap (up to
+//! [`ExactOptions::max_points_per_lap`] a lap), the dead-reckoned motion
+//! between them minus the true one: motions carry independent noise, where
+//! positions along a lap carry every earlier error and would let the end of
+//! each lap outweigh the rest. Dead reckoning runs over a subset of the
+//! encoder samples ([`LapTrack::new`]) with exact arcs, so that a fit costs
+//! a few hundred steps a lap whatever the encoder rate. The residuals of a
+//! lap are still not independent (slip, a ground truth that lags), so the
+//! textbook `(J^T J)^-1` standard errors would flatter the fit; they are
+//! the jackknife's over laps instead (groups of laps when they are many),
+//! whose fits also give each lap parameters fitted without it.
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{DVector, Dyn, Matrix3, OMatrix, Owned, U3, Vector3};
@@ -447,7 +451,18 @@ fn solve<'a>(
 ) -> Result<(WheelErrors, Problem<'a>), ExactError> {
     let mut problem = Problem::new(robot, laps);
     problem.set_params(&start.vector());
-    let (problem, report) = LevenbergMarquardt::new().minimize(problem);
+    // Parameters to 1e-10 relative are far beyond what any recording
+    // tells; the crate's default (30 machine epsilons) only adds iterations.
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_xtol(1e-10)
+        .with_ftol(1e-12)
+        .minimize(problem);
+    log::trace!(
+        "exact fit over {} laps: {} evaluations, {:?}",
+        laps.len(),
+        report.number_of_evaluations,
+        report.termination
+    );
     if !report.termination.was_successful() {
         return Err(ExactError::NoConvergence {
             reason: format!("{:?}", report.termination),

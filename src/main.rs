@@ -54,7 +54,8 @@ fn main() -> ExitCode {
         (true, _) => log::LevelFilter::Error,
         (false, 0) => log::LevelFilter::Warn,
         (false, 1) => log::LevelFilter::Info,
-        (false, _) => log::LevelFilter::Debug,
+        (false, 2) => log::LevelFilter::Debug,
+        (false, _) => log::LevelFilter::Trace,
     };
     // Ctrl-C asks the readers to stop; outputs being written are dropped with
     // their temporary files, so none is left half-written.

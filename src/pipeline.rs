@@ -957,6 +957,7 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     let exact_options = ExactOptions::default();
     // Per lap: its leave-one-out return error, and its track for the exact fit.
     type ReadBack = (Option<(Direction, ReturnError)>, Option<LapTrack>);
+    let read_started = std::time::Instant::now();
     let read_back: Vec<ReadBack> = laps
         .par_iter_mut()
         .enumerate()
@@ -998,6 +999,10 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         })
         .collect::<Result<_>>()?;
     let (loo_errors, tracks): (Vec<_>, Vec<_>) = read_back.into_iter().unzip();
+    log::debug!(
+        "laps read back (corrected, leave-one-out, tracks, covariance): {:.3} s",
+        read_started.elapsed().as_secs_f64()
+    );
     let loo_of = |d| {
         loo_errors
             .iter()
@@ -1040,7 +1045,13 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         e_b: figures.e_b,
         e_s: 1.0,
     };
+    let fit_started = std::time::Instant::now();
     let exact = exact_calibration(&robot, &laps, tracks, start, square_side_m);
+    log::debug!(
+        "exact calibration of {} laps: {:.3} s",
+        laps.len(),
+        fit_started.elapsed().as_secs_f64()
+    );
     let bump = |direction| {
         laps.iter()
             .filter(|l| l.bumps && l.window.direction == direction)
