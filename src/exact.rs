@@ -169,11 +169,33 @@ impl WheelErrors {
     }
 }
 
+/// Fewest ground-truth samples a lap gives the fit, however many laps.
+pub const MIN_POINTS_PER_LAP: usize = 40;
+
+impl ExactOptions {
+    /// The options for a fit over `laps` laps: the points per lap cut so that
+    /// all laps together stay within [`ExactOptions::max_points`].
+    pub fn for_laps(self, laps: usize) -> Self {
+        let share = self.max_points / laps.max(1);
+        Self {
+            max_points_per_lap: share.clamp(
+                MIN_POINTS_PER_LAP,
+                self.max_points_per_lap.max(MIN_POINTS_PER_LAP),
+            ),
+            ..self
+        }
+    }
+}
+
 /// Options of the exact fit.
 #[derive(Debug, Clone, Copy)]
 pub struct ExactOptions {
     /// Ground-truth samples used per lap, evenly spread.
     pub max_points_per_lap: usize,
+    /// Ground-truth samples used over all laps: with many laps, each gets
+    /// fewer (at least [`MIN_POINTS_PER_LAP`]), so that the fit's memory and
+    /// time stay bounded (its Jacobian holds three numbers per sample).
+    pub max_points: usize,
     /// The fit is refused when the condition number of its normal equations
     /// is above this: the laps do not tell the three errors apart.
     pub max_condition: f64,
@@ -189,6 +211,7 @@ impl Default for ExactOptions {
     fn default() -> Self {
         Self {
             max_points_per_lap: 200,
+            max_points: 20_000,
             max_condition: 1e8,
             merge_tolerance_m: 1e-5,
             max_jackknife_groups: 10,
@@ -687,6 +710,17 @@ mod tests {
         assert!(gap < 2e-4, "lap ends {gap:e} m apart");
         let points = track.truth_in_lap.len();
         assert!((options.max_points_per_lap / 2..=options.max_points_per_lap).contains(&points));
+    }
+
+    #[test]
+    fn many_laps_give_fewer_points_each() {
+        let options = ExactOptions::default();
+        assert_eq!(options.for_laps(10).max_points_per_lap, 200);
+        assert_eq!(options.for_laps(200).max_points_per_lap, 100);
+        assert_eq!(
+            options.for_laps(100_000).max_points_per_lap,
+            MIN_POINTS_PER_LAP
+        );
     }
 
     #[test]

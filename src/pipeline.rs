@@ -954,7 +954,7 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     // Every lap read back once: corrected in-sample, and out of sample.
     let loo_params = leave_one_out_params(&laps, &robot, square_side_m);
     let nominal = OdometryParams::nominal(&robot);
-    let exact_options = ExactOptions::default();
+    let exact_options = ExactOptions::default().for_laps(laps.iter().filter(|l| !l.bumps).count());
     // Per lap: its leave-one-out return error, and its track for the exact fit.
     type ReadBack = (Option<(Direction, ReturnError)>, Option<LapTrack>);
     let read_started = std::time::Instant::now();
