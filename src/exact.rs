@@ -436,15 +436,20 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
     }
 
     fn residuals(&self) -> Option<DVector<f64>> {
-        self.residuals.clone()
+        // Parameters that make no odometry (a zero wheelbase) end the fit.
+        self.residuals
+            .clone()
+            .filter(|r| r.iter().all(|v| v.is_finite()))
     }
 
     fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U3>> {
-        let mut jacobian = OMatrix::<f64, Dyn, U3>::zeros(self.residual_count());
         let at = self
             .residuals
             .clone()
             .unwrap_or_else(|| self.evaluate(&self.params));
+        // Sized by the residuals themselves, so that a lap whose samples
+        // give fewer motions than expected cannot break the shapes.
+        let mut jacobian = OMatrix::<f64, Dyn, U3>::zeros(at.len());
         for k in 0..3 {
             let h = JACOBIAN_STEP * self.params[k].abs().max(1.0);
             let mut up = self.params;
@@ -452,7 +457,7 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
             let column = (self.evaluate(&up) - &at) / h;
             jacobian.set_column(k, &column);
         }
-        Some(jacobian)
+        jacobian.iter().all(|v| v.is_finite()).then_some(jacobian)
     }
 }
 

@@ -100,3 +100,72 @@ proptest! {
         prop_assert!(calibration.figures.e_max_syst_m < 1e-3);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Issue 9: the exact fit and the noise fit take any laps (random ticks,
+    /// random ground truth, repeated times) without panicking; whatever the
+    /// exact fit returns is finite.
+    #[test]
+    fn the_exact_and_noise_fits_take_any_laps(
+        laps in proptest::collection::vec(
+            (
+                any::<bool>(),
+                proptest::collection::vec((0i64..5, -300i64..300, -300i64..300), 0..40),
+                proptest::collection::vec((0i64..5, -5.0..5.0f64, -5.0..5.0f64, -3.1..3.1f64), 0..30),
+            ),
+            0..6,
+        ),
+    ) {
+        use umbmark::{
+            exact::{self, ExactOptions, LapTrack, WheelErrors},
+            odometry::{OdometryParams, integrate_uncertain},
+            umbmark::{Direction, ReturnError},
+            uncertainty::{LapScatter, fit_wheel_noise},
+        };
+        let robot = SimConfig::default();
+        let robot = umbmark::simulate::simulate(&SimConfig { laps: "cw".into(), ..robot })
+            .unwrap()
+            .robot;
+        let nominal = OdometryParams::nominal(&robot);
+        let mut tracks = Vec::new();
+        let mut scatter = Vec::new();
+        for (cw, steps, truth) in &laps {
+            let (mut t, mut l, mut r) = (0, 0, 0);
+            let encoders: Vec<EncoderSample> = steps
+                .iter()
+                .map(|&(dt, dl, dr)| {
+                    (t, l, r) = (t + dt * 10_000_000, l + dl, r + dr);
+                    EncoderSample { time_ns: t, left_ticks: l, right_ticks: r }
+                })
+                .collect();
+            let mut t = 0;
+            let truth: Vec<_> = truth
+                .iter()
+                .map(|&(dt, x, y, h)| {
+                    t += dt * 10_000_000;
+                    (t, pose2(x, y, h))
+                })
+                .collect();
+            let direction = if *cw { Direction::Cw } else { Direction::Ccw };
+            let track = LapTrack::new(direction, &encoders, &truth, nominal, &ExactOptions::default());
+            let (end, turn, basis) = integrate_uncertain(nominal, &encoders);
+            scatter.push(LapScatter {
+                direction,
+                error: ReturnError { x_m: end.translation.x, y_m: end.translation.y, theta_rad: turn },
+                basis,
+            });
+            tracks.push(track);
+        }
+        if let Ok(fit) = exact::fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default()) {
+            let e = fit.errors;
+            prop_assert!(e.e_d.is_finite() && e.e_b.is_finite() && e.e_s.is_finite());
+            prop_assert_eq!(fit.leave_one_out.len(), tracks.len());
+        }
+        if let Some(fit) = fit_wheel_noise(&scatter) {
+            prop_assert!(fit.noise.k_right_m >= 0.0 && fit.noise.k_left_m >= 0.0);
+            prop_assert!((0.0..=1.0).contains(&fit.share_inside_95));
+        }
+    }
+}
