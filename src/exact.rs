@@ -73,7 +73,7 @@ impl LapTrack {
 /// around each of `times`, and between them as few as keep dead reckoning
 /// within `tolerance_m` of its result over every sample (merging samples
 /// turns several integration steps into one).
-pub fn keep_samples(
+fn keep_samples(
     encoders: &[EncoderSample],
     times: &[i64],
     odometry: OdometryParams,

@@ -23,7 +23,7 @@ use crate::{
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, Result, lap_ellipses, lap_paths},
+    pipeline::{Calibration, InputResult, Result, lap_ellipses, lap_paths_over},
     read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
     samples::{EncoderSample, PoseSample, Sample},
@@ -427,9 +427,12 @@ pub fn write_calibrated(
             channel: 0,
             data: Box::new(move || {
                 let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
-                let [raw, corrected_path] = lap_paths([nominal, corrected], lap)?;
+                let encoders = lap.encoders()?;
+                let [raw, corrected_path] = lap_paths_over([nominal, corrected], lap, &encoders);
                 let ellipses = match noise {
-                    Some(noise) => lap_ellipses(corrected, lap, noise, ELLIPSE_SPACING_M)?,
+                    Some(noise) => {
+                        lap_ellipses(corrected, lap, &encoders, noise, ELLIPSE_SPACING_M)
+                    }
                     None => Vec::new(),
                 };
                 Ok(encode(&render::lap_entity(

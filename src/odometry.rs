@@ -220,28 +220,61 @@ impl NoiseBasis {
 }
 
 /// Dead reckoning with its covariance, one encoder sample at a time.
+///
+/// The covariance may be propagated over chunks of wheel travel rather than
+/// per sample ([`UncertainReckoner::chunked`]): the noise a chunk adds is
+/// linear in its travel, so chunks short next to the lap change the result
+/// by a fraction of a percent (see the tests) at a fraction of the cost.
 #[derive(Debug, Clone)]
 pub struct UncertainReckoner {
     reckoner: DeadReckoner,
     basis: NoiseBasis,
+    chunk_m: f64,
+    pending: Step,
+    pending_heading_rad: f64,
 }
 
 impl UncertainReckoner {
-    /// Starts at `start`, with no uncertainty.
+    /// Starts at `start`, with no uncertainty; one covariance step per sample.
     pub fn new(params: OdometryParams, start: Pose2) -> Self {
+        Self::chunked(params, start, 0.0)
+    }
+
+    /// Like [`UncertainReckoner::new`], one covariance step per `chunk_m`
+    /// of travel of either wheel.
+    pub fn chunked(params: OdometryParams, start: Pose2, chunk_m: f64) -> Self {
         Self {
             reckoner: DeadReckoner::new(params, start),
             basis: NoiseBasis::default(),
+            chunk_m,
+            pending: Step::default(),
+            pending_heading_rad: start.rotation.angle(),
         }
     }
 
     /// Integrates up to `sample`, propagating the covariance.
     pub fn update(&mut self, sample: &EncoderSample) -> Step {
-        let heading_rad = self.reckoner.heading_rad();
+        if self.pending == Step::default() {
+            self.pending_heading_rad = self.reckoner.heading_rad();
+        }
         let step = self.reckoner.update(sample);
-        let wheelbase_m = self.reckoner.params.wheelbase_m;
-        self.basis.propagate(heading_rad, &step, wheelbase_m);
+        self.pending.left_m += step.left_m;
+        self.pending.right_m += step.right_m;
+        if self.pending.left_m.abs().max(self.pending.right_m.abs()) >= self.chunk_m {
+            self.flush();
+        }
         step
+    }
+
+    fn flush(&mut self) {
+        if self.pending == Step::default() {
+            return;
+        }
+        let b = self.reckoner.params.wheelbase_m;
+        let mut chunk = std::mem::take(&mut self.pending);
+        chunk.distance_m = 0.5 * (chunk.left_m + chunk.right_m);
+        chunk.turn_rad = (chunk.right_m - chunk.left_m) / b;
+        self.basis.propagate(self.pending_heading_rad, &chunk, b);
     }
 
     /// The dead reckoning.
@@ -250,8 +283,9 @@ impl UncertainReckoner {
     }
 
     /// The covariance so far, in the frame the integration started in.
-    pub fn basis(&self) -> &NoiseBasis {
-        &self.basis
+    pub fn basis(&mut self) -> NoiseBasis {
+        self.flush();
+        self.basis
     }
 }
 
@@ -271,17 +305,19 @@ pub fn integrate(params: OdometryParams, samples: &[EncoderSample]) -> (Pose2, f
 }
 
 /// [`integrate`] with the covariance of the last pose, in the frame of the
-/// first sample.
+/// first sample, propagated per `chunk_m` of wheel travel (0: per sample).
 pub fn integrate_uncertain(
     params: OdometryParams,
     samples: &[EncoderSample],
+    chunk_m: f64,
 ) -> (Pose2, f64, NoiseBasis) {
-    let mut reckoner = UncertainReckoner::new(params, Pose2::identity());
+    let mut reckoner = UncertainReckoner::chunked(params, Pose2::identity(), chunk_m);
     for sample in samples {
         reckoner.update(sample);
     }
+    let basis = reckoner.basis();
     let dead = reckoner.reckoner();
-    (dead.pose(), dead.heading_rad(), *reckoner.basis())
+    (dead.pose(), dead.heading_rad(), basis)
 }
 
 #[cfg(test)]
@@ -365,7 +401,7 @@ mod tests {
         let (k, b, steps) = (1e-4, 0.5, 4000_i64);
         let robot = robot();
         let samples: Vec<_> = (0..=steps).map(|i| sample(i, i, i)).collect();
-        let (_, _, basis) = integrate_uncertain(OdometryParams::nominal(&robot), &samples);
+        let (_, _, basis) = integrate_uncertain(OdometryParams::nominal(&robot), &samples, 0.0);
         let cov = basis.covariance(WheelNoise {
             k_right_m: k,
             k_left_m: k,
@@ -409,7 +445,7 @@ mod tests {
             }
         }
         let params = OdometryParams::nominal(&robot());
-        let (end, _, basis) = integrate_uncertain(params, &samples);
+        let (end, _, basis) = integrate_uncertain(params, &samples, 0.0);
         let predicted = basis.covariance(noise);
 
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -453,6 +489,42 @@ mod tests {
                     predicted[(i, j)],
                     sample_cov[(i, j)]
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn covariance_over_short_chunks_matches_covariance_per_sample() {
+        // A 4 m square at 1 mm steps, the covariance in 2 cm chunks.
+        let mut samples = vec![sample(0, 0, 0)];
+        let (mut left, mut right) = (0, 0);
+        let quarter = (PI / 2.0 * 0.25 * 1000.0).round() as i64;
+        for _ in 0..4 {
+            for _ in 0..4000 {
+                (left, right) = (left + 1, right + 1);
+                samples.push(sample(samples.len() as i64, left, right));
+            }
+            for _ in 0..quarter {
+                (left, right) = (left - 1, right + 1);
+                samples.push(sample(samples.len() as i64, left, right));
+            }
+        }
+        let params = OdometryParams::nominal(&robot());
+        let noise = WheelNoise {
+            k_right_m: 2e-6,
+            k_left_m: 1e-6,
+        };
+        let per_sample = integrate_uncertain(params, &samples, 0.0)
+            .2
+            .covariance(noise);
+        let chunked = integrate_uncertain(params, &samples, 0.02)
+            .2
+            .covariance(noise);
+        for i in 0..3 {
+            for j in 0..3 {
+                let scale = (per_sample[(i, i)] * per_sample[(j, j)]).sqrt();
+                let diff = (chunked[(i, j)] - per_sample[(i, j)]).abs() / scale;
+                assert!(diff < 5e-3, "entry ({i}, {j}) off by {diff:e} of its scale");
             }
         }
     }

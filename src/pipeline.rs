@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::{
     clean::{CleanOptions, CleanStats, EncoderCleaner},
     config::{self, RawParams, RobotParams},
-    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors, keep_samples},
+    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::{Pose2, heading_rad, wrap_angle_rad},
     odometry::{
@@ -645,8 +645,16 @@ pub fn lap_paths<const N: usize>(
     params: [OdometryParams; N],
     lap: &MeasuredLap,
 ) -> Result<[Vec<Pose2>; N]> {
-    let encoders = lap.encoders()?;
-    Ok(params.map(|params| {
+    Ok(lap_paths_over(params, lap, &lap.encoders()?))
+}
+
+/// [`lap_paths`] over the lap's `encoders`, already read back.
+pub fn lap_paths_over<const N: usize>(
+    params: [OdometryParams; N],
+    lap: &MeasuredLap,
+    encoders: &[EncoderSample],
+) -> [Vec<Pose2>; N] {
+    params.map(|params| {
         let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
         encoders
             .iter()
@@ -655,7 +663,7 @@ pub fn lap_paths<const N: usize>(
                 reckoner.pose()
             })
             .collect()
-    }))
+    })
 }
 
 /// Predicted 95% ellipses of a lap's dead reckoning with `params` from its
@@ -665,30 +673,30 @@ pub fn lap_paths<const N: usize>(
 pub fn lap_ellipses(
     params: OdometryParams,
     lap: &MeasuredLap,
+    encoders: &[EncoderSample],
     noise: WheelNoise,
     spacing_m: f64,
-) -> Result<Vec<(Point2<f64>, Ellipse)>> {
-    let encoders = lap.encoders()?;
+) -> Vec<(Point2<f64>, Ellipse)> {
     let start = lap.start_in_world;
-    let mut reckoner = UncertainReckoner::new(params, Pose2::identity());
-    let mut ellipses = Vec::new();
-    let (mut travelled_m, mut next_m) = (0.0, spacing_m);
-    let place = |reckoner: &UncertainReckoner| {
+    let mut reckoner = UncertainReckoner::chunked(params, Pose2::identity(), COVARIANCE_CHUNK_M);
+    let place = |reckoner: &mut UncertainReckoner| {
         let at = start * Point2::from(reckoner.reckoner().pose().translation.vector);
-        let mut ellipse = ellipse_95(reckoner.basis(), noise);
+        let mut ellipse = ellipse_95(&reckoner.basis(), noise);
         ellipse.angle_rad += start.rotation.angle();
         (at, ellipse)
     };
-    for sample in &encoders {
+    let mut ellipses = Vec::new();
+    let (mut travelled_m, mut next_m) = (0.0, spacing_m);
+    for sample in encoders {
         let step = reckoner.update(sample);
         travelled_m += step.distance_m.abs();
         if travelled_m >= next_m {
-            ellipses.push(place(&reckoner));
+            ellipses.push(place(&mut reckoner));
             next_m = travelled_m + spacing_m;
         }
     }
     // The end's ellipse is the lap's own (the report's).
-    let (at, mut ellipse) = place(&reckoner);
+    let (at, mut ellipse) = place(&mut reckoner);
     if let Some(own) = lap.ellipse_95 {
         ellipse = Ellipse {
             angle_rad: own.angle_rad + start.rotation.angle(),
@@ -696,8 +704,12 @@ pub fn lap_ellipses(
         };
     }
     ellipses.push((at, ellipse));
-    Ok(ellipses)
+    ellipses
 }
+
+/// Wheel travel over which the covariance takes one step, m (see
+/// [`UncertainReckoner::chunked`]).
+const COVARIANCE_CHUNK_M: f64 = 0.02;
 
 /// UMBmark figures of a calibration's bump-free laps dead-reckoned with
 /// `params`: how another correction (fitted on other runs, say) does on
@@ -963,8 +975,10 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         .enumerate()
         .map(|(i, lap)| -> Result<_> {
             let encoders = lap.encoders()?;
-            let (calculated, turn) = integrate(corrected, &encoders);
+            let (calculated, turn, basis) =
+                integrate_uncertain(corrected, &encoders, COVARIANCE_CHUNK_M);
             lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
+            lap.noise_basis = Some(basis);
             let loo = loo_params.as_ref().and_then(|p| p[i]);
             let loo = loo.map(|params| {
                 let (calculated, turn) = integrate(params, &encoders);
@@ -974,9 +988,6 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                 )
             });
             let track = if lap.bumps {
-                // The covariance needs no step on its own: merged samples do.
-                let kept = keep_samples(&encoders, &[], nominal, exact_options.merge_tolerance_m);
-                lap.noise_basis = Some(integrate_uncertain(corrected, &kept).2);
                 None
             } else {
                 let to_lap = lap.start_in_world.inverse();
@@ -992,7 +1003,6 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                     nominal,
                     &exact_options,
                 );
-                lap.noise_basis = Some(integrate_uncertain(corrected, &track.encoders).2);
                 Some(track)
             };
             Ok((loo, track))

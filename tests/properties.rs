@@ -150,7 +150,7 @@ proptest! {
                 .collect();
             let direction = if *cw { Direction::Cw } else { Direction::Ccw };
             let track = LapTrack::new(direction, &encoders, &truth, nominal, &ExactOptions::default());
-            let (end, turn, basis) = integrate_uncertain(nominal, &encoders);
+            let (end, turn, basis) = integrate_uncertain(nominal, &encoders, 0.02);
             scatter.push(LapScatter {
                 direction,
                 error: ReturnError { x_m: end.translation.x, y_m: end.translation.y, theta_rad: turn },
