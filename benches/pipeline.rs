@@ -282,12 +282,31 @@ fn mib(path: &Path) -> f64 {
     std::fs::metadata(path).unwrap().len() as f64 / (1 << 20) as f64
 }
 
+/// Generates the recordings in a child process, so this process stays
+/// small: a child spawned from it starts with its peak resident memory,
+/// which would otherwise show as the measured binary's.
+fn generate_apart() {
+    let status = Command::new(std::env::current_exe().unwrap())
+        .args(std::env::args().skip(1))
+        .arg("--generate")
+        .status()
+        .unwrap();
+    assert!(status.success(), "generating the recordings failed");
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let generate = std::env::args().any(|a| a == "--generate");
+    if !generate {
+        generate_apart();
+    }
     if std::env::args().any(|a| a == "--huge") {
         // Peak memory on a 1 GiB recording (600 laps at 1 kHz, about 7.5 hours).
-        let binary = binary();
         let path = long_recording("huge-600", 600);
+        if generate {
+            return;
+        }
+        let binary = binary();
         let out = data_dir().join("out");
         for args in [vec!["--report-only"], vec![]] {
             let mut all = vec![
@@ -306,9 +325,6 @@ fn main() {
         }
         return;
     }
-    let binary = binary();
-    let out = data_dir().join("out");
-    let out = out.to_str().unwrap();
     let (medium_laps, long_laps) = if quick { (8, 16) } else { (40, 160) };
     let recordings = [
         (
@@ -322,6 +338,12 @@ fn main() {
         ("heavy, interleaved chunks", heavy_recording(false)),
         ("heavy, camera in its own chunks", heavy_recording(true)),
     ];
+    if generate {
+        return;
+    }
+    let binary = binary();
+    let out = data_dir().join("out");
+    let out = out.to_str().unwrap();
     let runs = if quick { 1 } else { 3 };
     println!(
         "| recording | size (MiB) | bare read (s) | calibrate --report-only (s) | ratio | peak RSS (MiB) | bare copy (s) | calibrate + write-back (s) | ratio | peak RSS (MiB) |"
