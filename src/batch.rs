@@ -14,11 +14,11 @@ use std::{
     path::{Path, PathBuf},
 };
 
+use nalgebra::Point2;
 use rayon::prelude::*;
 
 use crate::{
     export::{self, ExportOptions},
-    math::Pose2,
     odometry::OdometryParams,
     pipeline::{self, CalibrateOptions, Calibration, Input, lap_paths},
     read,
@@ -162,13 +162,6 @@ pub fn run_names(recordings: &[PathBuf]) -> Vec<String> {
         .collect()
 }
 
-fn xy(poses: &[Pose2]) -> Vec<(f64, f64)> {
-    poses
-        .iter()
-        .map(|p| (p.translation.x, p.translation.y))
-        .collect()
-}
-
 /// Writes the outputs of a calibrated run into `folder`; returns the
 /// report's path and the MCAP copies.
 fn write_outputs(
@@ -191,13 +184,24 @@ fn write_outputs(
     let mut paths = Vec::new();
     for lap in &calibration.laps {
         let lap_from_world = lap.start_in_world.inverse();
-        let in_lap = |poses: Vec<Pose2>| {
-            let in_lap: Vec<Pose2> = poses.iter().map(|p| lap_from_world * p).collect();
-            plots::thin_to(&xy(&in_lap), per_path)
+        let in_lap = |path: Vec<Point2<f64>>| {
+            let in_lap: Vec<(f64, f64)> = path
+                .iter()
+                .map(|&p| {
+                    let p = lap_from_world * p;
+                    (p.x, p.y)
+                })
+                .collect();
+            plots::thin_to(&in_lap, per_path)
         };
         let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
         paths.push(plots::LapPaths {
-            truth: in_lap(lap.truth_path()?.iter().map(|s| s.pose_in_world).collect()),
+            truth: in_lap(
+                lap.truth_path()?
+                    .iter()
+                    .map(|s| s.pose_in_world.translation.vector.into())
+                    .collect(),
+            ),
             raw: in_lap(raw),
             corrected: in_lap(corrected),
         });

@@ -99,7 +99,7 @@ fn keep_samples(
     let merged_to = |from: usize, to: usize| {
         let mut reckoner = start_at(from);
         reckoner.update(&encoders[to]);
-        reckoner.pose().translation.vector
+        reckoner.position_m()
     };
     let mut kept = vec![encoders[0]];
     let mut run_start = 0;
@@ -107,7 +107,7 @@ fn keep_samples(
     for j in 1..n {
         stepwise.update(&encoders[j]);
         if j - run_start >= 2 {
-            let drift = (stepwise.pose().translation.vector - merged_to(run_start, j)).norm();
+            let drift = (stepwise.position_m() - merged_to(run_start, j)).norm();
             if drift > tolerance_m {
                 kept.push(encoders[j - 1]);
                 run_start = j - 1;
@@ -379,7 +379,7 @@ fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -
     let mut out = Vec::with_capacity(points.len());
     for sample in &lap.encoders {
         reckoner.update(sample);
-        let p = reckoner.pose().translation.vector;
+        let p = reckoner.position_m();
         let (t1, q1) = (
             sample.time_ns,
             Vector3::new(p.x, p.y, reckoner.heading_rad()),

@@ -16,6 +16,7 @@ use std::{
 
 use foxglove::messages::{PoseInFrame, SceneUpdate};
 use mcap::records::Record;
+use nalgebra::Point2;
 use prost::Message;
 
 use crate::{
@@ -426,7 +427,11 @@ pub fn write_calibrated(
             log_time_ns: log_time(lap.window.end_time_ns),
             channel: 0,
             data: Box::new(move || {
-                let truth: Vec<Pose2> = lap.truth_path()?.iter().map(|s| s.pose_in_world).collect();
+                let truth: Vec<Point2<f64>> = lap
+                    .truth_path()?
+                    .iter()
+                    .map(|s| s.pose_in_world.translation.vector.into())
+                    .collect();
                 let encoders = lap.encoders()?;
                 let [raw, corrected_path] = lap_paths_over([nominal, corrected], lap, &encoders);
                 let ellipses = match noise {

@@ -20,8 +20,10 @@
 
 use std::collections::VecDeque;
 
+use nalgebra::{Translation2, UnitComplex};
+
 use crate::{
-    math::{Pose2, pose2},
+    math::{Pose2, small_sin_cos},
     odometry::OdometryParams,
     samples::EncoderSample,
     umbmark::Direction,
@@ -126,8 +128,10 @@ impl Movement {
         if distance_m == 0.0 && turn_rad == 0.0 {
             return;
         }
-        let (sin, cos) = (0.5 * turn_rad).sin_cos();
-        self.end_in_start *= pose2(distance_m * cos, distance_m * sin, turn_rad);
+        let (sin, cos) = small_sin_cos(0.5 * turn_rad);
+        let turn = UnitComplex::from_cos_sin_unchecked(cos * cos - sin * sin, 2.0 * sin * cos);
+        self.end_in_start *=
+            Pose2::from_parts(Translation2::new(distance_m * cos, distance_m * sin), turn);
         let kind = if (turn_rad * 0.5 * wheelbase_m).abs() > distance_m.abs() {
             Kind::Turn
         } else {

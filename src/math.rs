@@ -68,6 +68,25 @@ pub fn quaternion_from_yaw(yaw_rad: f64) -> [f64; 4] {
     [0.0, 0.0, half.sin(), half.cos()]
 }
 
+/// Below this angle (rad), [`small_sin_cos`] sums the Taylor series, whose
+/// first term left out is then under 1e-18 of the value.
+const SMALL_ANGLE_RAD: f64 = 0.1;
+
+/// The sine and cosine of `angle_rad`, as `f64::sin_cos` gives them but
+/// several times faster for the small angles of one step of dead
+/// reckoning (the series to the 9th and 10th power).
+pub fn small_sin_cos(angle_rad: f64) -> (f64, f64) {
+    if angle_rad.abs() >= SMALL_ANGLE_RAD {
+        return angle_rad.sin_cos();
+    }
+    let a2 = angle_rad * angle_rad;
+    let sin =
+        angle_rad * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0))));
+    let cos = 1.0
+        - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0))));
+    (sin, cos)
+}
+
 /// Interpolates between two poses: linear in position, shortest way in heading.
 pub fn interpolate(a: &Pose2, b: &Pose2, fraction: f64) -> Pose2 {
     let position = a.translation.vector.lerp(&b.translation.vector, fraction);
@@ -100,6 +119,21 @@ mod tests {
                 epsilon = 1e-12
             );
         }
+    }
+
+    #[test]
+    fn small_angle_sine_and_cosine_agree_with_the_library() {
+        for i in -1000..=1000 {
+            let angle = f64::from(i) * 1.3e-4;
+            let (sin, cos) = small_sin_cos(angle);
+            let (lib_sin, lib_cos) = angle.sin_cos();
+            assert!(
+                (sin - lib_sin).abs() <= 2.0 * f64::EPSILON * lib_sin.abs(),
+                "{angle}"
+            );
+            assert!((cos - lib_cos).abs() <= 2.0 * f64::EPSILON, "{angle}");
+        }
+        assert_eq!(small_sin_cos(2.0), 2.0_f64.sin_cos());
     }
 
     #[test]

@@ -6,11 +6,11 @@
 //! covariance under the per-wheel noise model of Siegwart & Nourbakhsh
 //! (sec. 5.2.4). Pure functions and small state machines; no I/O.
 
-use nalgebra::{Matrix3, Matrix3x2};
+use nalgebra::{Matrix3, Matrix3x2, Vector2};
 
 use crate::{
     config::RobotParams,
-    math::{Covariance3, Pose2, pose2},
+    math::{Covariance3, Pose2, pose2, small_sin_cos},
     samples::EncoderSample,
 };
 
@@ -90,8 +90,23 @@ pub struct DeadReckoner {
     x_m: f64,
     y_m: f64,
     heading_rad: f64,
+    /// The sine and cosine of `heading_rad`, rotated along with it step by
+    /// step and taken afresh every [`RESYNC_STEPS`] steps.
+    sin_cos: (f64, f64),
+    /// Steps since they were last taken afresh.
+    steps: u32,
     last: Option<EncoderSample>,
     exact_arcs: bool,
+}
+
+/// Steps after which the dead reckoning recomputes the sine and cosine of its
+/// heading, so the rounding of the step rotations cannot build up (a few
+/// hundred ulp at most in between).
+const RESYNC_STEPS: u32 = 256;
+
+/// `(sin, cos)` of `a + b` from those of `a` and `b`.
+fn rotate((sin_a, cos_a): (f64, f64), (sin_b, cos_b): (f64, f64)) -> (f64, f64) {
+    (sin_a * cos_b + cos_a * sin_b, cos_a * cos_b - sin_a * sin_b)
 }
 
 impl DeadReckoner {
@@ -102,6 +117,8 @@ impl DeadReckoner {
             x_m: start.translation.x,
             y_m: start.translation.y,
             heading_rad: start.rotation.angle(),
+            sin_cos: (start.rotation.im, start.rotation.re),
+            steps: 0,
             last: None,
             exact_arcs: false,
         }
@@ -131,24 +148,36 @@ impl DeadReckoner {
             distance_m: 0.5 * (right_m + left_m),
             turn_rad: (right_m - left_m) / self.params.wheelbase_m,
         };
-        let (sin, cos) = (self.heading_rad + 0.5 * step.turn_rad).sin_cos();
         let half = 0.5 * step.turn_rad;
+        let half_sin_cos = small_sin_cos(half);
+        let (sin, cos) = rotate(self.sin_cos, half_sin_cos);
         let chord_m = if !self.exact_arcs {
             step.distance_m
         } else if half.abs() < 1e-4 {
             step.distance_m * (1.0 - half * half / 6.0)
         } else {
-            step.distance_m * half.sin() / half
+            step.distance_m * half_sin_cos.0 / half
         };
         self.x_m += chord_m * cos;
         self.y_m += chord_m * sin;
         self.heading_rad += step.turn_rad;
+        self.steps = (self.steps + 1) % RESYNC_STEPS;
+        self.sin_cos = if self.steps == 0 {
+            self.heading_rad.sin_cos()
+        } else {
+            rotate((sin, cos), half_sin_cos)
+        };
         step
     }
 
     /// The current pose.
     pub fn pose(&self) -> Pose2 {
         pose2(self.x_m, self.y_m, self.heading_rad)
+    }
+
+    /// The current position, cheaper than [`DeadReckoner::pose`].
+    pub fn position_m(&self) -> Vector2<f64> {
+        Vector2::new(self.x_m, self.y_m)
     }
 
     /// The heading accumulated since the start, not wrapped (a full ccw
@@ -363,6 +392,35 @@ mod tests {
         let (pose, heading) = integrate(OdometryParams::nominal(&robot()), &samples);
         assert_abs_diff_eq!(heading, ticks as f64 / 1000.0 * 2.0 / 0.5, epsilon = 1e-12);
         assert_abs_diff_eq!(pose.translation.vector.norm(), 0.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn rotated_heading_agrees_with_the_trigonometric_functions() {
+        // Many steps of varying curvature, both ways: the sine and cosine
+        // carried from step to step against a plain midpoint rule.
+        let params = OdometryParams::nominal(&robot());
+        let samples: Vec<_> = (0..20_000_i64)
+            .scan((0, 0), |(left, right), i| {
+                *left += 3 + (i / 700) % 5;
+                *right += 3 + (i / 1100) % 7 - if (i / 3000) % 2 == 0 { 0 } else { 6 };
+                Some(sample(i, *left, *right))
+            })
+            .collect();
+        let mut reckoner = DeadReckoner::new(params, pose2(1.0, -2.0, 2.5));
+        let (mut x, mut y, mut heading) = (1.0, -2.0, 2.5_f64);
+        reckoner.update(&samples[0]);
+        for pair in samples.windows(2) {
+            let step = reckoner.update(&pair[1]);
+            let (sin, cos) = (heading + 0.5 * step.turn_rad).sin_cos();
+            x += step.distance_m * cos;
+            y += step.distance_m * sin;
+            heading += step.turn_rad;
+        }
+        let pose = reckoner.pose();
+        assert_abs_diff_eq!(pose.translation.x, x, epsilon = 1e-11);
+        assert_abs_diff_eq!(pose.translation.y, y, epsilon = 1e-11);
+        assert_abs_diff_eq!(reckoner.heading_rad(), heading, epsilon = 1e-12);
+        assert!(x.abs() + y.abs() > 1.0, "the test path goes somewhere");
     }
 
     #[test]

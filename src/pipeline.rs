@@ -639,12 +639,12 @@ fn measure_lap(
     })
 }
 
-/// The dead-reckoned paths of a lap from its true start, one per set of
-/// parameters (the lap read back once).
+/// The dead-reckoned positions of a lap from its true start (world frame),
+/// one path per set of parameters (the lap read back once).
 pub fn lap_paths<const N: usize>(
     params: [OdometryParams; N],
     lap: &MeasuredLap,
-) -> Result<[Vec<Pose2>; N]> {
+) -> Result<[Vec<Point2<f64>>; N]> {
     Ok(lap_paths_over(params, lap, &lap.encoders()?))
 }
 
@@ -653,14 +653,14 @@ pub fn lap_paths_over<const N: usize>(
     params: [OdometryParams; N],
     lap: &MeasuredLap,
     encoders: &[EncoderSample],
-) -> [Vec<Pose2>; N] {
+) -> [Vec<Point2<f64>>; N] {
     params.map(|params| {
         let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
         encoders
             .iter()
             .map(|s| {
                 reckoner.update(s);
-                reckoner.pose()
+                reckoner.position_m().into()
             })
             .collect()
     })
@@ -680,7 +680,7 @@ pub fn lap_ellipses(
     let start = lap.start_in_world;
     let mut reckoner = UncertainReckoner::chunked(params, Pose2::identity(), COVARIANCE_CHUNK_M);
     let place = |reckoner: &mut UncertainReckoner| {
-        let at = start * Point2::from(reckoner.reckoner().pose().translation.vector);
+        let at = start * Point2::from(reckoner.reckoner().position_m());
         let mut ellipse = ellipse_95(&reckoner.basis(), noise);
         ellipse.angle_rad += start.rotation.angle();
         (at, ellipse)

@@ -14,7 +14,6 @@ use foxglove::messages::{
 use nalgebra::Point2;
 
 use crate::{
-    math::Pose2,
     pipeline::{Calibration, MeasuredLap},
     proto,
     report::json::error_kind_label,
@@ -61,17 +60,13 @@ fn at(p: Point2<f64>) -> Option<Pose> {
     })
 }
 
-fn line(poses: &[Pose2], rgba: [f64; 4]) -> LinePrimitive {
-    let step = poses.len().div_ceil(MAX_POINTS).max(1);
-    let mut points: Vec<Point3> = poses
-        .iter()
-        .step_by(step)
-        .map(|p| point(p.translation.vector.into()))
-        .collect();
-    if let Some(last) = poses.last()
-        && !(poses.len() - 1).is_multiple_of(step)
+fn line(path: &[Point2<f64>], rgba: [f64; 4]) -> LinePrimitive {
+    let step = path.len().div_ceil(MAX_POINTS).max(1);
+    let mut points: Vec<Point3> = path.iter().step_by(step).map(|&p| point(p)).collect();
+    if let Some(&last) = path.last()
+        && !(path.len() - 1).is_multiple_of(step)
     {
-        points.push(point(last.translation.vector.into()));
+        points.push(point(last));
     }
     LinePrimitive {
         r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
@@ -108,9 +103,8 @@ fn text(p: Point2<f64>, text: String, rgba: [f64; 4]) -> TextPrimitive {
     }
 }
 
-fn end(path: &[Pose2]) -> Point2<f64> {
-    path.last()
-        .map_or(Point2::origin(), |p| p.translation.vector.into())
+fn end(path: &[Point2<f64>]) -> Point2<f64> {
+    path.last().copied().unwrap_or_else(Point2::origin)
 }
 
 /// Colour of the predicted 95% ellipses.
@@ -143,7 +137,7 @@ fn ellipse_line(centre: Point2<f64>, ellipse: &Ellipse, thickness: f64) -> LineP
 pub fn lap_entity(
     index: usize,
     lap: &MeasuredLap,
-    [truth, raw_path, corrected_path]: [&[Pose2]; 3],
+    [truth, raw_path, corrected_path]: [&[Point2<f64>]; 3],
     ellipses: &[(Point2<f64>, Ellipse)],
     frame_id: &str,
 ) -> SceneUpdate {
