@@ -14,13 +14,11 @@ use std::{
     path::{Path, PathBuf},
 };
 
-use nalgebra::Point2;
 use rayon::prelude::*;
 
 use crate::{
     export::{self, ExportOptions},
-    odometry::OdometryParams,
-    pipeline::{self, CalibrateOptions, Calibration, Input, lap_paths},
+    pipeline::{self, CalibrateOptions, Calibration, Input},
     read,
     report::{self, json::Report, plots},
     umbmark::Direction,
@@ -175,37 +173,12 @@ fn write_outputs(
     let json = report.to_json();
     let mut markdown = Vec::new();
     report::markdown::render(&report, &run.name, &mut markdown).expect("writing to a Vec");
-    let nominal = OdometryParams::nominal(&calibration.robot);
-    let corrected = calibration.corrected_params();
-    // Each lap in its own start frame, so that all laps overlay one square;
-    // thinned as they come, so memory stays bounded however many laps.
-    let per_path = (plots::MAX_TOTAL_POINTS / (3 * calibration.laps.len().max(1)))
-        .clamp(100, plots::MAX_POINTS);
-    let mut paths = Vec::new();
-    for lap in &calibration.laps {
-        let lap_from_world = lap.start_in_world.inverse();
-        let in_lap = |path: Vec<Point2<f64>>| {
-            let in_lap: Vec<(f64, f64)> = path
-                .iter()
-                .map(|&p| {
-                    let p = lap_from_world * p;
-                    (p.x, p.y)
-                })
-                .collect();
-            plots::thin_to(&in_lap, per_path)
-        };
-        let [raw, corrected] = lap_paths([nominal, corrected], lap)?;
-        paths.push(plots::LapPaths {
-            truth: in_lap(
-                lap.truth_path()?
-                    .iter()
-                    .map(|s| s.pose_in_world.translation.vector.into())
-                    .collect(),
-            ),
-            raw: in_lap(raw),
-            corrected: in_lap(corrected),
-        });
-    }
+    // Each lap in its own start frame, so that all laps overlay one square.
+    let paths: Vec<_> = calibration
+        .laps
+        .iter()
+        .filter_map(|l| l.paths.as_ref())
+        .collect();
     let figures = [
         (
             "return-errors.svg",

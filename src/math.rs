@@ -87,6 +87,19 @@ pub fn small_sin_cos(angle_rad: f64) -> (f64, f64) {
     (sin, cos)
 }
 
+/// Every n-th of `points`, n the smallest that leaves at most `max` (2 or
+/// more), and the last point: at most `max + 1` points.
+pub fn thin<T: Copy + PartialEq>(points: &[T], max: usize) -> Vec<T> {
+    let step = points.len().div_ceil(max.max(2)).max(1);
+    let mut out: Vec<_> = points.iter().step_by(step).copied().collect();
+    if let Some(&last) = points.last()
+        && out.last() != Some(&last)
+    {
+        out.push(last);
+    }
+    out
+}
+
 /// Interpolates between two poses: linear in position, shortest way in heading.
 pub fn interpolate(a: &Pose2, b: &Pose2, fraction: f64) -> Pose2 {
     let position = a.translation.vector.lerp(&b.translation.vector, fraction);
@@ -134,6 +147,16 @@ mod tests {
             assert!((cos - lib_cos).abs() <= 2.0 * f64::EPSILON, "{angle}");
         }
         assert_eq!(small_sin_cos(2.0), 2.0_f64.sin_cos());
+    }
+
+    #[test]
+    fn thinning_keeps_the_ends_and_the_budget() {
+        let points: Vec<i32> = (0..11).collect();
+        assert_eq!(thin(&points, 4), [0, 3, 6, 9, 10]);
+        assert_eq!(thin(&points[..10], 4), [0, 3, 6, 9]);
+        assert_eq!(thin(&points, 100), points);
+        assert_eq!(thin(&points, 0), [0, 6, 10]);
+        assert!(thin::<i32>(&[], 5).is_empty());
     }
 
     #[test]

@@ -20,10 +20,9 @@ use crate::{
     config::{self, RawParams, RobotParams},
     exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
-    math::{Pose2, heading_rad, wrap_angle_rad},
+    math::{Pose2, heading_rad, thin, wrap_angle_rad},
     odometry::{
         DeadReckoner, NoiseBasis, OdometryParams, UncertainReckoner, WheelNoise, integrate,
-        integrate_uncertain,
     },
     read::{self, ChannelKind, SampleStats, SelectOptions, Selection},
     samples::{EncoderSample, PoseSample, Sample},
@@ -182,9 +181,29 @@ pub struct MeasuredLap {
     /// Where the return position fell against the predicted scatter, for
     /// the bump-free laps the wheel noise was fitted on.
     pub spread: Option<LapSpread>,
+    /// Its paths for plotting, once the laps are read back.
+    pub paths: Option<LapPaths>,
     /// The lap's encoder samples and ground truth, kept on disk.
     pub data: Spilled,
 }
+
+/// One lap's paths in its start frame (x along the first leg), thinned for
+/// plotting, m.
+#[derive(Debug, Clone, Default)]
+pub struct LapPaths {
+    /// The ground truth.
+    pub truth: Vec<(f64, f64)>,
+    /// Dead reckoning with the nominal parameters, from the true start.
+    pub raw: Vec<(f64, f64)>,
+    /// Dead reckoning with the corrected parameters, from the true start.
+    pub corrected: Vec<(f64, f64)>,
+}
+
+/// Most points kept per plotted path.
+pub const MAX_PATH_POINTS: usize = 1500;
+/// Most points kept over all plotted paths (memory and file size stay
+/// bounded however many laps there are).
+pub const MAX_TOTAL_PATH_POINTS: usize = 300_000;
 
 impl MeasuredLap {
     /// The lap's encoder samples, from its start to its end.
@@ -635,35 +654,36 @@ fn measure_lap(
         noise_basis: None,
         ellipse_95: None,
         spread: None,
+        paths: None,
         data,
     })
 }
 
-/// The dead-reckoned positions of a lap from its true start (world frame),
-/// one path per set of parameters (the lap read back once).
-pub fn lap_paths<const N: usize>(
-    params: [OdometryParams; N],
-    lap: &MeasuredLap,
-) -> Result<[Vec<Point2<f64>>; N]> {
-    Ok(lap_paths_over(params, lap, &lap.encoders()?))
-}
-
-/// [`lap_paths`] over the lap's `encoders`, already read back.
+/// The dead-reckoned positions of a lap over its `encoders` from its true
+/// start (world frame), one path per set of parameters.
 pub fn lap_paths_over<const N: usize>(
     params: [OdometryParams; N],
     lap: &MeasuredLap,
     encoders: &[EncoderSample],
 ) -> [Vec<Point2<f64>>; N] {
-    params.map(|params| {
-        let mut reckoner = DeadReckoner::new(params, lap.start_in_world);
-        encoders
-            .iter()
-            .map(|s| {
-                reckoner.update(s);
-                reckoner.position_m().into()
-            })
-            .collect()
-    })
+    params.map(|params| positions(params, lap.start_in_world, encoders))
+}
+
+/// The dead-reckoned position at each of `encoders` from `start`.
+fn positions(params: OdometryParams, start: Pose2, encoders: &[EncoderSample]) -> Vec<Point2<f64>> {
+    let mut reckoner = DeadReckoner::new(params, start);
+    encoders
+        .iter()
+        .map(|s| {
+            reckoner.update(s);
+            reckoner.position_m().into()
+        })
+        .collect()
+}
+
+/// `(x, y)` of at most `max` of `points`, for plotting.
+fn plotted(points: &[Point2<f64>], max: usize) -> Vec<(f64, f64)> {
+    thin(points, max).iter().map(|p| (p.x, p.y)).collect()
 }
 
 /// Predicted 95% ellipses of a lap's dead reckoning with `params` from its
@@ -967,18 +987,47 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
     let loo_params = leave_one_out_params(&laps, &robot, square_side_m);
     let nominal = OdometryParams::nominal(&robot);
     let exact_options = ExactOptions::default().for_laps(laps.iter().filter(|l| !l.bumps).count());
-    // Per lap: its leave-one-out return error, and its track for the exact fit.
+    // Per lap: its leave-one-out return error, and its track for the exact
+    // fit; its corrected return error, covariance and plotted paths go in it.
     type ReadBack = (Option<(Direction, ReturnError)>, Option<LapTrack>);
+    let per_path = (MAX_TOTAL_PATH_POINTS / (3 * laps.len().max(1))).clamp(100, MAX_PATH_POINTS);
     let read_started = std::time::Instant::now();
     let read_back: Vec<ReadBack> = laps
         .par_iter_mut()
         .enumerate()
         .map(|(i, lap)| -> Result<_> {
             let encoders = lap.encoders()?;
-            let (calculated, turn, basis) =
-                integrate_uncertain(corrected, &encoders, COVARIANCE_CHUNK_M);
-            lap.error_after = Some(return_error(&lap.absolute_in_lap, &calculated, turn));
-            lap.noise_basis = Some(basis);
+            let to_lap = lap.start_in_world.inverse();
+            let truth_in_lap: Vec<_> = lap
+                .truth_path()?
+                .iter()
+                .map(|s| (s.time_ns, to_lap * s.pose_in_world))
+                .collect();
+            let mut uncertain =
+                UncertainReckoner::chunked(corrected, Pose2::identity(), COVARIANCE_CHUNK_M);
+            let corrected_path: Vec<Point2<f64>> = encoders
+                .iter()
+                .map(|s| {
+                    uncertain.update(s);
+                    uncertain.reckoner().position_m().into()
+                })
+                .collect();
+            lap.noise_basis = Some(uncertain.basis());
+            let reckoner = uncertain.reckoner();
+            lap.error_after = Some(return_error(
+                &lap.absolute_in_lap,
+                &reckoner.pose(),
+                reckoner.heading_rad(),
+            ));
+            let truth_path: Vec<Point2<f64>> = truth_in_lap
+                .iter()
+                .map(|(_, p)| p.translation.vector.into())
+                .collect();
+            lap.paths = Some(LapPaths {
+                truth: plotted(&truth_path, per_path),
+                raw: plotted(&positions(nominal, Pose2::identity(), &encoders), per_path),
+                corrected: plotted(&corrected_path, per_path),
+            });
             let loo = loo_params.as_ref().and_then(|p| p[i]);
             let loo = loo.map(|params| {
                 let (calculated, turn) = integrate(params, &encoders);
@@ -990,12 +1039,6 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
             let track = if lap.bumps {
                 None
             } else {
-                let to_lap = lap.start_in_world.inverse();
-                let truth_in_lap: Vec<_> = lap
-                    .truth_path()?
-                    .iter()
-                    .map(|s| (s.time_ns, to_lap * s.pose_in_world))
-                    .collect();
                 let track = LapTrack::new(
                     lap.window.direction,
                     &encoders,

@@ -9,7 +9,11 @@
 use plotters::{coord::types::RangedCoordf64, prelude::*};
 
 use super::json::Report;
-use crate::umbmark::Direction;
+use crate::{
+    math::thin,
+    pipeline::{LapPaths, MAX_PATH_POINTS},
+    umbmark::Direction,
+};
 
 const CW: RGBColor = RGBColor(230, 120, 20);
 const CCW: RGBColor = RGBColor(20, 140, 200);
@@ -231,37 +235,8 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
     )
 }
 
-/// One lap's paths in its start frame (x along the first leg), m.
-#[derive(Debug, Clone, Default)]
-pub struct LapPaths {
-    /// The ground truth.
-    pub truth: Vec<(f64, f64)>,
-    /// Dead reckoning with the nominal parameters, from the true start.
-    pub raw: Vec<(f64, f64)>,
-    /// Dead reckoning with the corrected parameters, from the true start.
-    pub corrected: Vec<(f64, f64)>,
-}
-
-/// Most points drawn per path.
-pub const MAX_POINTS: usize = 1500;
-/// Most points drawn over all paths (memory and file size stay bounded
-/// however many laps there are).
-pub const MAX_TOTAL_POINTS: usize = 300_000;
-
-/// At most `max` points of a path, evenly spaced, the last kept.
-pub fn thin_to(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
-    let step = points.len().div_ceil(max.max(2)).max(1);
-    let mut out: Vec<_> = points.iter().step_by(step).copied().collect();
-    if let Some(&last) = points.last()
-        && out.last() != Some(&last)
-    {
-        out.push(last);
-    }
-    out
-}
-
 /// The true, raw and corrected paths of the laps, each in its start frame.
-pub fn paths_svg(laps: &[LapPaths], title: &str) -> PlotResult<String> {
+pub fn paths_svg(laps: &[&LapPaths], title: &str) -> PlotResult<String> {
     let extent = laps
         .iter()
         .flat_map(|l| l.truth.iter().chain(&l.raw).chain(&l.corrected))
@@ -283,7 +258,7 @@ pub fn paths_svg(laps: &[LapPaths], title: &str) -> PlotResult<String> {
                 ] {
                     let drawn = chart
                         .draw_series(LineSeries::new(
-                            thin_to(points, MAX_POINTS),
+                            thin(points, MAX_PATH_POINTS),
                             color.stroke_width(1),
                         ))
                         .map_err(err)?;
