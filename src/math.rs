@@ -79,11 +79,19 @@ pub fn small_sin_cos(angle_rad: f64) -> (f64, f64) {
     if angle_rad.abs() >= SMALL_ANGLE_RAD {
         return angle_rad.sin_cos();
     }
+    // 1/3!, 1/5!, ... and 1/2!, 1/4!, ..., the signs alternating.
+    const SIN: [f64; 4] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362_880.0];
+    const COS: [f64; 5] = [
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+    ];
     let a2 = angle_rad * angle_rad;
-    let sin =
-        angle_rad * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0 * (1.0 - a2 / 72.0))));
-    let cos = 1.0
-        - a2 / 2.0 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0 * (1.0 - a2 / 56.0 * (1.0 - a2 / 90.0))));
+    let series = |terms: &[f64]| terms.iter().rev().fold(0.0, |sum, term| term + a2 * sum);
+    let sin = angle_rad + angle_rad * a2 * series(&SIN);
+    let cos = 1.0 + a2 * series(&COS);
     (sin, cos)
 }
 
