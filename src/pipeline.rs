@@ -1036,24 +1036,21 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                     return_error(&lap.absolute_in_lap, &calculated, turn),
                 )
             });
-            let track = if lap.bumps {
-                None
-            } else {
-                let track = LapTrack::new(
+            let track = (!lap.bumps).then(|| {
+                LapTrack::new(
                     lap.window.direction,
                     &encoders,
                     &truth_in_lap,
                     nominal,
                     &exact_options,
-                );
-                Some(track)
-            };
+                )
+            });
             Ok((loo, track))
         })
         .collect::<Result<_>>()?;
     let (loo_errors, tracks): (Vec<_>, Vec<_>) = read_back.into_iter().unzip();
     log::debug!(
-        "laps read back (corrected, leave-one-out, tracks, covariance): {:.3} s",
+        "laps read back (corrected, covariance, plotted paths, leave-one-out, tracks): {:.3} s",
         read_started.elapsed().as_secs_f64()
     );
     let loo_of = |d| {
