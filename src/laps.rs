@@ -44,6 +44,13 @@ pub struct LapOptions {
     pub closure_tolerance: f64,
     /// Motion below this (m of travel, or deg of turn) merges into its neighbours.
     pub min_primitive_share: f64,
+    /// Shortest stand-still of the counts at a lap's start or end, s: the
+    /// boundary is the last (first) sample of such a run, so counts of creep
+    /// or of a slow start between single samples of no change stay in the lap.
+    pub settle_s: f64,
+    /// Largest turn before the first leg that is a heading correction
+    /// (part of the lap) rather than a turn out of place, deg.
+    pub max_heading_correction_deg: f64,
 }
 
 impl Default for LapOptions {
@@ -55,24 +62,61 @@ impl Default for LapOptions {
             leg_tolerance: 0.2,
             closure_tolerance: 0.2,
             min_primitive_share: 0.05,
+            settle_s: 0.15,
+            max_heading_correction_deg: 10.0,
         }
     }
 }
 
-/// A lap found in the stream.
+/// Whether the counts stood still at a lap's boundaries. Where a wheel
+/// dithers at rest and never repeats a count, the boundary is where the
+/// dithering began (`false` here).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Settled {
+    /// At the start: the counts stood still before the robot moved off.
+    pub start: bool,
+    /// At the end: the counts stood still after the robot stopped.
+    pub end: bool,
+}
+
+impl Default for Settled {
+    fn default() -> Self {
+        Self {
+            start: true,
+            end: true,
+        }
+    }
+}
+
+/// A lap found in the stream, from rest to rest.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LapWindow {
-    /// Time the robot started moving, ns.
+    /// The last sample at which the counts stood still before the robot
+    /// moved off, ns.
     pub start_time_ns: i64,
-    /// Time the robot came to rest after the last turn, ns.
+    /// The first sample from which the counts stood still after the last
+    /// turn, ns.
     pub end_time_ns: i64,
+    /// The robot was at rest from here to the start (at most
+    /// [`LapOptions::min_rest_s`] before it), ns.
+    pub rest_before_ns: i64,
+    /// The robot was at rest from the end to here (at most
+    /// [`LapOptions::min_rest_s`] after it), ns.
+    pub rest_after_ns: i64,
+    /// Whether the counts stood still at the start and at the end.
+    pub settled: Settled,
+    /// A turn on the spot before the first leg (a heading correction), as
+    /// the nominal odometry saw it, rad; 0 when the lap starts with its leg.
+    pub heading_correction_rad: f64,
     /// The lap's direction.
     pub direction: Direction,
     /// Length of each leg as the nominal odometry saw it, m.
     pub legs_m: [f64; 4],
     /// Each corner's turn as the nominal odometry saw it, rad.
     pub turns_rad: [f64; 4],
-    /// The encoder samples from start to end, both included.
+    /// The encoder samples from start to end, both included; of a run of
+    /// samples with equal counts only its first and last (the samples
+    /// between move nothing).
     pub encoders: Vec<EncoderSample>,
 }
 
@@ -110,10 +154,123 @@ struct Primitive {
     turn_rad: f64,
 }
 
+fn same_counts(a: &EncoderSample, b: &EncoderSample) -> bool {
+    a.left_ticks == b.left_ticks && a.right_ticks == b.right_ticks
+}
+
+/// Appends `samples` to `to`, leaving out a first sample that repeats
+/// `to`'s last.
+fn append(to: &mut Vec<EncoderSample>, samples: &[EncoderSample]) {
+    let skip = match (to.last(), samples.first()) {
+        (Some(a), Some(b)) => usize::from(a.time_ns == b.time_ns),
+        _ => 0,
+    };
+    to.extend_from_slice(&samples[skip..]);
+}
+
+/// Most samples a stillness keeps. Only a wheel that dithers at rest for
+/// long reaches it (runs of equal counts are kept by their ends); the
+/// samples in its middle are then merged into one step, which keeps the
+/// counts across it exact.
+const MAX_STILL_SAMPLES: usize = 1 << 16;
+
+/// The robot at rest (every wheel within its jitter), sample by sample.
+#[derive(Debug, Clone)]
+struct Stillness {
+    /// Where it began: the motion before it came to a halt, or the stream began.
+    since: EncoderSample,
+    /// Its samples from where it began (or from the end of the movement it
+    /// ended); of a run of equal counts only the first and the last.
+    samples: Vec<EncoderSample>,
+    /// Whether `samples[0]` is the stream's first sample (nothing is known
+    /// before it, so motion may start there).
+    from_stream_start: bool,
+}
+
+impl Stillness {
+    fn new(first: EncoderSample, from_stream_start: bool) -> Self {
+        Self {
+            since: first,
+            samples: vec![first],
+            from_stream_start,
+        }
+    }
+
+    fn push(&mut self, sample: EncoderSample) {
+        let n = self.samples.len();
+        if n >= 2
+            && same_counts(&self.samples[n - 2], &self.samples[n - 1])
+            && same_counts(&self.samples[n - 1], &sample)
+        {
+            self.samples[n - 1] = sample;
+        } else {
+            self.samples.push(sample);
+        }
+        if self.samples.len() > MAX_STILL_SAMPLES {
+            self.samples
+                .drain(1..self.samples.len() - MAX_STILL_SAMPLES / 2);
+            self.from_stream_start = false;
+        }
+    }
+
+    /// The runs of equal counts, as (first, last) indices into `samples`.
+    fn runs(&self) -> Vec<(usize, usize)> {
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for (i, sample) in self.samples.iter().enumerate() {
+            match runs.last_mut() {
+                Some((_, last)) if same_counts(&self.samples[*last], sample) => *last = i,
+                _ => runs.push((i, i)),
+            }
+        }
+        runs
+    }
+
+    fn lasts(&self, (first, last): (usize, usize), settle_ns: i64) -> bool {
+        self.samples[last].time_ns - self.samples[first].time_ns >= settle_ns
+    }
+
+    /// Where motion that follows starts: the last sample of the latest run
+    /// of equal counts that lasted `settle_ns`; or, when the counts never
+    /// stood still that long, where the stillness began; and whether they did.
+    fn start_index(&self, settle_ns: i64) -> (usize, bool) {
+        self.runs()
+            .into_iter()
+            .rev()
+            .find(|&run| self.lasts(run, settle_ns) || (run.0 == 0 && self.from_stream_start))
+            .map_or((0, false), |(_, last)| (last, true))
+    }
+
+    /// Where the motion before ends: the first sample of the first run of
+    /// equal counts that lasted `settle_ns`, if there is one yet; at the
+    /// stream's end the last run counts too (nothing is known after it).
+    fn end_index(&self, settle_ns: i64, stream_ended: bool) -> Option<usize> {
+        let runs = self.runs();
+        runs.iter()
+            .find(|&&run| self.lasts(run, settle_ns))
+            .or(runs.last().filter(|_| stream_ended))
+            .map(|&(first, _)| first)
+    }
+
+    /// The earliest time a movement starting after this stillness may take
+    /// its rest from (its start only moves later as samples come).
+    fn earliest_rest_ns(&self, settle_ns: i64, min_rest_ns: i64) -> i64 {
+        let (anchor, _) = self.start_index(settle_ns);
+        self.samples[0]
+            .time_ns
+            .max(self.samples[anchor].time_ns - min_rest_ns)
+    }
+}
+
 /// The motion between two rests.
 #[derive(Debug, Clone)]
 struct Movement {
+    /// From the sample it starts at to the one it ends at.
     samples: Vec<EncoderSample>,
+    /// The rest after it up to the start of the next movement of the
+    /// candidate lap (both ends included): a lap holds every sample.
+    after: Vec<EncoderSample>,
+    rest_before_ns: i64,
+    settled: Settled,
     primitives: Vec<Primitive>,
     /// Dead reckoning over the movement, from its start: for the closure
     /// check, which composes the movements instead of integrating again.
@@ -121,33 +278,39 @@ struct Movement {
 }
 
 impl Movement {
-    /// Adds one interval's wheel travel to the primitive of its kind.
-    fn add(&mut self, left_m: f64, right_m: f64, wheelbase_m: f64) {
-        let distance_m = 0.5 * (left_m + right_m);
-        let turn_rad = (right_m - left_m) / wheelbase_m;
-        if distance_m == 0.0 && turn_rad == 0.0 {
-            return;
-        }
-        let (sin, cos) = small_sin_cos(0.5 * turn_rad);
-        let turn = UnitComplex::from_cos_sin_unchecked(cos * cos - sin * sin, 2.0 * sin * cos);
-        self.end_in_start *=
-            Pose2::from_parts(Translation2::new(distance_m * cos, distance_m * sin), turn);
-        let kind = if (turn_rad * 0.5 * wheelbase_m).abs() > distance_m.abs() {
-            Kind::Turn
-        } else {
-            Kind::Leg
-        };
-        match self.primitives.last_mut() {
-            Some(p) if p.kind == kind => {
-                p.distance_m += distance_m;
-                p.turn_rad += turn_rad;
+    /// Works out the legs and turns of the movement's samples.
+    fn close(&mut self, params: &OdometryParams, min_leg_m: f64, share: f64) {
+        let mut primitives: Vec<Primitive> = Vec::new();
+        let mut pose = Pose2::identity();
+        for pair in self.samples.windows(2) {
+            let (left_m, right_m) = params.wheel_travel_m(&pair[0], &pair[1]);
+            let distance_m = 0.5 * (left_m + right_m);
+            let turn_rad = (right_m - left_m) / params.wheelbase_m;
+            if distance_m == 0.0 && turn_rad == 0.0 {
+                continue;
             }
-            _ => self.primitives.push(Primitive {
-                kind,
-                distance_m,
-                turn_rad,
-            }),
+            let (sin, cos) = small_sin_cos(0.5 * turn_rad);
+            let turn = UnitComplex::from_cos_sin_unchecked(cos * cos - sin * sin, 2.0 * sin * cos);
+            pose *= Pose2::from_parts(Translation2::new(distance_m * cos, distance_m * sin), turn);
+            let kind = if (turn_rad * 0.5 * params.wheelbase_m).abs() > distance_m.abs() {
+                Kind::Turn
+            } else {
+                Kind::Leg
+            };
+            match primitives.last_mut() {
+                Some(p) if p.kind == kind => {
+                    p.distance_m += distance_m;
+                    p.turn_rad += turn_rad;
+                }
+                _ => primitives.push(Primitive {
+                    kind,
+                    distance_m,
+                    turn_rad,
+                }),
+            }
         }
+        self.primitives = merge_small(&primitives, min_leg_m, share);
+        self.end_in_start = pose;
     }
 
     fn start_ns(&self) -> i64 {
@@ -164,6 +327,7 @@ enum Verdict {
         direction: Direction,
         legs_m: [f64; 4],
         turns_rad: [f64; 4],
+        heading_correction_rad: f64,
     },
     Prefix,
     /// Not a lap: why, and the length of the leg that did not fit, if that was it.
@@ -178,10 +342,13 @@ pub struct Segmenter {
     options: LapOptions,
     /// Movements since the candidate lap's start.
     candidate: VecDeque<Movement>,
-    /// The movement under way, if the robot is moving.
+    /// The movement under way, if the robot is moving (or pausing for less
+    /// than a rest).
     moving: Option<Movement>,
-    /// Samples of the current stillness (the last one is where motion would start).
-    still_since: Option<EncoderSample>,
+    /// The stillness under way, if the robot is still.
+    still: Option<Stillness>,
+    /// A lap found, held until the rest after it is known.
+    closing: Option<LapWindow>,
     last: Option<EncoderSample>,
     found: Vec<Found>,
     /// Lengths of legs that did not fit L, for telling a wrong L.
@@ -201,65 +368,152 @@ impl Segmenter {
             options,
             candidate: VecDeque::new(),
             moving: None,
-            still_since: None,
+            still: None,
+            closing: None,
             last: None,
             found: Vec::new(),
             rejected_legs_m: Vec::new(),
         }
     }
 
+    fn min_rest_ns(&self) -> i64 {
+        (self.options.min_rest_s * 1e9) as i64
+    }
+
+    fn settle_ns(&self) -> i64 {
+        (self.options.settle_s * 1e9) as i64
+    }
+
     /// Feeds the next sample (in time order).
     pub fn push(&mut self, sample: EncoderSample) {
         let Some(last) = self.last.replace(sample) else {
-            self.still_since = Some(sample);
+            self.still = Some(Stillness::new(sample, true));
             return;
         };
         let dt_s = (sample.time_ns - last.time_ns) as f64 * 1e-9;
         let (left_m, right_m) = self.params.wheel_travel_m(&last, &sample);
-        // At least one count of either wheel is jitter, not motion.
+        // A count of either wheel is jitter, not motion: it tells rest from
+        // motion, while the boundaries snap to where the counts stand still.
         let tick_m = self
             .params
             .left_m_per_tick
             .max(self.params.right_m_per_tick);
         let still_m = (self.options.still_speed_mps * dt_s).max(1.01 * tick_m);
         if left_m.abs() <= still_m && right_m.abs() <= still_m {
-            let since = *self.still_since.get_or_insert(last);
-            if let Some(movement) = &mut self.moving {
-                movement.samples.push(sample);
-                movement.add(left_m, right_m, self.params.wheelbase_m);
-                if (sample.time_ns - since.time_ns) as f64 * 1e-9 >= self.options.min_rest_s {
-                    self.end_movement(since.time_ns);
+            let (min_rest_ns, settle_ns) = (self.min_rest_ns(), self.settle_ns());
+            let still = self
+                .still
+                .get_or_insert_with(|| Stillness::new(last, false));
+            still.push(sample);
+            let still_ns = sample.time_ns - still.since.time_ns;
+            if self.moving.is_some() && still_ns >= min_rest_ns {
+                // A rest: the movement ends where the counts came to a
+                // standstill; a wheel that dithers on ends it where the
+                // dithering began.
+                match still.end_index(settle_ns, false) {
+                    Some(end) => self.end_movement(end, true),
+                    None if still_ns >= 2 * min_rest_ns => self.end_movement(0, false),
+                    None => {}
                 }
+            }
+            if let Some(closing) = &self.closing
+                && sample.time_ns >= closing.end_time_ns + min_rest_ns
+            {
+                self.release(sample.time_ns);
             }
             return;
         }
-        self.still_since = None;
-        let moving = self.moving.get_or_insert_with(|| Movement {
-            samples: vec![last],
+        let still = self.still.take();
+        match (&mut self.moving, still) {
+            // A pause shorter than a rest: part of the movement.
+            (Some(movement), Some(still)) => {
+                movement.samples.extend_from_slice(&still.samples[1..])
+            }
+            (Some(_), None) => {}
+            (None, still) => {
+                let still = still.unwrap_or_else(|| Stillness::new(last, false));
+                self.start_movement(still);
+            }
+        }
+        if let Some(movement) = &mut self.moving {
+            movement.samples.push(sample);
+        }
+    }
+
+    /// Hands on the lap found, whose rest after it lasted to `until_ns`.
+    fn release(&mut self, until_ns: i64) {
+        if let Some(mut lap) = self.closing.take() {
+            lap.rest_after_ns = until_ns
+                .min(lap.end_time_ns + self.min_rest_ns())
+                .max(lap.end_time_ns);
+            self.found.push(Found::Lap(lap));
+        }
+    }
+
+    /// Starts a movement after `still`, where its counts last stood still.
+    fn start_movement(&mut self, still: Stillness) {
+        let (anchor, settled) = still.start_index(self.settle_ns());
+        let start = still.samples[anchor];
+        self.release(start.time_ns);
+        if let Some(previous) = self.candidate.back_mut() {
+            previous.after = still.samples[..=anchor].to_vec();
+        }
+        self.moving = Some(Movement {
+            samples: still.samples[anchor..].to_vec(),
+            after: Vec::new(),
+            rest_before_ns: still.samples[0]
+                .time_ns
+                .max(start.time_ns - self.min_rest_ns()),
+            settled: Settled {
+                start: settled,
+                end: true,
+            },
             primitives: Vec::new(),
             end_in_start: Pose2::identity(),
         });
-        moving.samples.push(sample);
-        moving.add(left_m, right_m, self.params.wheelbase_m);
+    }
+
+    /// Closes the movement under way at sample `end` of the stillness that
+    /// follows it; `settled` when the counts stood still there.
+    fn end_movement(&mut self, end: usize, settled: bool) {
+        let (Some(mut movement), Some(still)) = (self.moving.take(), self.still.as_mut()) else {
+            return;
+        };
+        movement.samples.extend_from_slice(&still.samples[1..=end]);
+        movement.settled.end = settled;
+        still.samples.drain(..end);
+        self.push_movement(movement);
+        self.settle();
+    }
+
+    fn push_movement(&mut self, mut movement: Movement) {
+        movement.close(
+            &self.params,
+            self.min_leg_m(),
+            self.options.min_primitive_share,
+        );
+        self.candidate.push_back(movement);
     }
 
     /// Ends the stream. Motion still under way cannot complete a lap: it
     /// and what it would have continued are skipped.
     pub fn finish(mut self) -> Vec<Found> {
-        let still_moving = self.moving.is_some() && self.still_since.is_none();
-        if let Some(mut movement) = self.moving.take() {
-            if let Some(since) = self.still_since {
-                movement.samples.retain(|s| s.time_ns <= since.time_ns);
+        let still_moving = self.moving.is_some() && self.still.is_none();
+        if still_moving {
+            if let Some(mut movement) = self.moving.take() {
+                movement.settled.end = false;
+                self.push_movement(movement);
             }
-            movement.primitives = merge_small(
-                &movement.primitives,
-                self.min_leg_m(),
-                self.options.min_primitive_share,
-            );
-            self.candidate.push_back(movement);
-            if !still_moving {
-                self.settle();
-            }
+        } else if self.moving.is_some()
+            && let Some(still) = &self.still
+        {
+            // The stream ends during a stillness shorter than a rest: it
+            // ends the movement as a rest would.
+            let end = still.end_index(self.settle_ns(), true);
+            self.end_movement(end.unwrap_or(0), end.is_some());
+        }
+        if let Some(last) = self.last {
+            self.release(last.time_ns);
         }
         if let Some(first) = self.candidate.front() {
             let start = first.start_ns();
@@ -289,29 +543,19 @@ impl Segmenter {
         std::mem::take(&mut self.found)
     }
 
-    /// The earliest time the segmenter may still report: callers keep the
-    /// ground truth from then on.
+    /// The earliest time the segmenter may still report, a lap's rest
+    /// before its start included: callers keep the ground truth from then on.
     pub fn earliest_pending_ns(&self) -> Option<i64> {
-        self.candidate
-            .front()
-            .or(self.moving.as_ref())
-            .map(Movement::start_ns)
-            .or(self.still_since.map(|s| s.time_ns))
-    }
-
-    /// Closes the movement under way at `end_ns`, where the robot came to rest.
-    fn end_movement(&mut self, end_ns: i64) {
-        let Some(mut movement) = self.moving.take() else {
-            return;
-        };
-        movement.samples.retain(|s| s.time_ns <= end_ns);
-        movement.primitives = merge_small(
-            &movement.primitives,
-            self.min_leg_m(),
-            self.options.min_primitive_share,
-        );
-        self.candidate.push_back(movement);
-        self.settle();
+        self.closing
+            .as_ref()
+            .map(|lap| lap.rest_before_ns)
+            .or(self.candidate.front().map(|m| m.rest_before_ns))
+            .or(self.moving.as_ref().map(|m| m.rest_before_ns))
+            .or_else(|| {
+                self.still
+                    .as_ref()
+                    .map(|s| s.earliest_rest_ns(self.settle_ns(), self.min_rest_ns()))
+            })
     }
 
     /// The scale against which a leg is too small to count: L, but never
@@ -333,20 +577,32 @@ impl Segmenter {
                     direction,
                     legs_m,
                     turns_rad,
+                    heading_correction_rad,
                 } => {
+                    let movements: Vec<Movement> = self.candidate.drain(..).collect();
                     let mut encoders: Vec<EncoderSample> = Vec::new();
-                    for movement in self.candidate.drain(..) {
-                        encoders.extend(movement.samples);
+                    for (i, movement) in movements.iter().enumerate() {
+                        append(&mut encoders, &movement.samples);
+                        if i + 1 < movements.len() {
+                            append(&mut encoders, &movement.after);
+                        }
                     }
-                    encoders.dedup_by_key(|s| s.time_ns);
-                    self.found.push(Found::Lap(LapWindow {
-                        start_time_ns: encoders.first().map_or(0, |s| s.time_ns),
-                        end_time_ns: encoders.last().map_or(0, |s| s.time_ns),
+                    let (first, last) = (&movements[0], &movements[movements.len() - 1]);
+                    self.closing = Some(LapWindow {
+                        start_time_ns: first.start_ns(),
+                        end_time_ns: last.end_ns(),
+                        rest_before_ns: first.rest_before_ns,
+                        rest_after_ns: last.end_ns(),
+                        settled: Settled {
+                            start: first.settled.start,
+                            end: last.settled.end,
+                        },
+                        heading_correction_rad,
                         direction,
                         legs_m,
                         turns_rad,
                         encoders,
-                    }));
+                    });
                     return;
                 }
                 Verdict::Not(reason, leg_m) => {
@@ -372,12 +628,23 @@ impl Segmenter {
             .iter()
             .flat_map(|m| m.primitives.iter().copied())
             .collect();
-        let primitives = merge_small(
+        let mut primitives = merge_small(
             &primitives,
             self.min_leg_m(),
             self.options.min_primitive_share,
         );
         let o = &self.options;
+        // A small turn on the spot before the first leg corrects the
+        // heading: it is part of the lap, which is still measured from rest.
+        let heading_correction_rad = match primitives.first() {
+            Some(p)
+                if p.kind == Kind::Turn
+                    && p.turn_rad.abs() <= o.max_heading_correction_deg.to_radians() =>
+            {
+                primitives.remove(0).turn_rad
+            }
+            _ => 0.0,
+        };
         let quarter = std::f64::consts::FRAC_PI_2;
         let mut sign = 0.0;
         let mut first_leg_m = None;
@@ -456,7 +723,7 @@ impl Segmenter {
             return Verdict::Prefix;
         }
         // Closure: the odometry must end near where it started (the
-        // movements composed; the rests between them do not move).
+        // movements composed; the rests between them hardly move).
         let pose = self
             .candidate
             .iter()
@@ -486,6 +753,7 @@ impl Segmenter {
             },
             legs_m: [legs[0], legs[1], legs[2], legs[3]],
             turns_rad: [turns[0], turns[1], turns[2], turns[3]],
+            heading_correction_rad,
         }
     }
 }

@@ -20,7 +20,7 @@ use crate::{
     config::{self, RawParams, RobotParams},
     exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
-    math::{Pose2, heading_rad, thin, wrap_angle_rad},
+    math::{Pose2, heading_rad, pose2, thin, wrap_angle_rad},
     odometry::{
         DeadReckoner, NoiseBasis, OdometryParams, UncertainReckoner, WheelNoise, integrate,
     },
@@ -380,27 +380,44 @@ impl GroundTruthTrack {
         }
     }
 
-    /// The pose where the robot stood still up to `time_ns` (a lap's start):
-    /// the last sample at or before it. Interpolating towards the next sample
-    /// would mix in motion that began after `time_ns`.
-    fn standing_before(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
-        let after = self.samples.partition_point(|s| s.time_ns <= time_ns);
-        let sample = after
-            .checked_sub(1)
-            .and_then(|i| self.samples.get(i))
-            .ok_or_else(|| "the ground truth starts after it".to_string())?;
-        self.within_gap(sample, time_ns)
-    }
-
-    /// The pose where the robot stood still from `time_ns` on (a lap's end):
-    /// the first sample at or after it.
-    fn standing_after(&self, time_ns: i64) -> std::result::Result<Pose2, String> {
-        let at = self.samples.partition_point(|s| s.time_ns < time_ns);
-        let sample = self
-            .samples
-            .get(at)
-            .ok_or_else(|| "the ground truth ends before it".to_string())?;
-        self.within_gap(sample, time_ns)
+    /// The pose where the robot stood at rest from `from_ns` to `to_ns`:
+    /// the median of the ground-truth samples of that stretch (robust to the
+    /// glitches and the settling of a motion-capture pose), or, where it
+    /// holds none, the nearest sample on the side of the rest that `side`
+    /// names, within the largest gap.
+    fn rest_pose(
+        &self,
+        from_ns: i64,
+        to_ns: i64,
+        side: RestSide,
+    ) -> std::result::Result<Pose2, String> {
+        let first = self.samples.partition_point(|s| s.time_ns < from_ns);
+        let after = self.samples.partition_point(|s| s.time_ns <= to_ns);
+        if first < after {
+            let rest: Vec<Pose2> = self
+                .samples
+                .range(first..after)
+                .map(|s| s.pose_in_world)
+                .collect();
+            return Ok(median_pose(&rest));
+        }
+        match side {
+            // Before a lap: the last sample before the rest ends.
+            RestSide::Before => {
+                let sample = after
+                    .checked_sub(1)
+                    .and_then(|i| self.samples.get(i))
+                    .ok_or_else(|| "the ground truth starts after it".to_string())?;
+                self.within_gap(sample, to_ns)
+            }
+            RestSide::After => {
+                let sample = self
+                    .samples
+                    .get(first)
+                    .ok_or_else(|| "the ground truth ends before it".to_string())?;
+                self.within_gap(sample, from_ns)
+            }
+        }
     }
 
     fn within_gap(&self, sample: &PoseSample, time_ns: i64) -> std::result::Result<Pose2, String> {
@@ -414,6 +431,36 @@ impl GroundTruthTrack {
         }
         Ok(sample.pose_in_world)
     }
+}
+
+/// Which side of a lap a rest is on.
+#[derive(Debug, Clone, Copy)]
+enum RestSide {
+    Before,
+    After,
+}
+
+/// The median pose of `poses` (not empty): x, y and heading each by their
+/// median, taken in the frame of the first pose so that the result moves
+/// with the world frame.
+fn median_pose(poses: &[Pose2]) -> Pose2 {
+    fn median(mut values: Vec<f64>) -> f64 {
+        values.sort_by(f64::total_cmp);
+        let n = values.len();
+        if n % 2 == 1 {
+            values[n / 2]
+        } else {
+            0.5 * (values[n / 2 - 1] + values[n / 2])
+        }
+    }
+    let first = poses[0];
+    let relative: Vec<Pose2> = poses.iter().map(|p| first.inverse() * p).collect();
+    first
+        * pose2(
+            median(relative.iter().map(|p| p.translation.x).collect()),
+            median(relative.iter().map(|p| p.translation.y).collect()),
+            median(relative.iter().map(heading_rad).collect()),
+        )
 }
 
 /// The return error `absolute - calculated` of a lap, in the lap-start frame.
@@ -537,8 +584,10 @@ impl LapAssembler<'_> {
             }
         }
         let latest = self.truth.latest_ns().unwrap_or(i64::MIN);
-        let (ready, waiting): (Vec<_>, Vec<_>) =
-            self.pending.drain(..).partition(|w| latest > w.end_time_ns);
+        let (ready, waiting): (Vec<_>, Vec<_>) = self
+            .pending
+            .drain(..)
+            .partition(|w| latest > w.rest_after_ns);
         self.pending = waiting;
         for window in ready {
             self.measure(window);
@@ -546,7 +595,7 @@ impl LapAssembler<'_> {
         let keep_from = self
             .pending
             .iter()
-            .map(|w| w.start_time_ns)
+            .map(|w| w.rest_before_ns)
             .chain(self.segmenter.earliest_pending_ns())
             .min()
             .unwrap_or(sample.time_ns);
@@ -609,10 +658,14 @@ fn measure_lap(
         reason: format!("{} lap: {reason}", window.direction),
     };
     let start_in_world = truth
-        .standing_before(window.start_time_ns)
+        .rest_pose(
+            window.rest_before_ns,
+            window.start_time_ns,
+            RestSide::Before,
+        )
         .map_err(|r| skip(format!("at its start, {r}")))?;
     let end_in_world = truth
-        .standing_after(window.end_time_ns)
+        .rest_pose(window.end_time_ns, window.rest_after_ns, RestSide::After)
         .map_err(|r| skip(format!("at its end, {r}")))?;
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
     // Ground truth that stands still while the encoders drive a square is

@@ -1,0 +1,134 @@
+//! Real square tests: the two OptiOdom sets (a real robot, OptiTrack ground
+//! truth, 20 Hz encoders), converted by `fixtures/real/optiodom/make_fixtures.py`,
+//! which also computes the rest-to-rest windows, return errors and UMBmark
+//! figures on its own. Every run is found as one lap, whole (creep, a
+//! heading correction before the first leg, ground truth that settles), and
+//! agrees with that computation.
+
+mod common;
+
+use std::path::PathBuf;
+
+use approx::assert_abs_diff_eq;
+use umbmark::{
+    pipeline::{self, CalibrateOptions, Input},
+    umbmark::Direction,
+};
+
+fn runs(set: &str) -> Vec<PathBuf> {
+    let dir = common::fixture("real/optiodom").join(set);
+    let mut runs: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    runs.sort();
+    runs
+}
+
+fn check_set(set: &str) {
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            common::fixture("real/optiodom")
+                .join(set)
+                .join("expected.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let inputs: Vec<Input> = runs(set)
+        .into_iter()
+        .map(|path| Input { path, bumps: false })
+        .collect();
+    assert_eq!(inputs.len(), 6, "{set}");
+    let calibration = pipeline::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
+    assert!(
+        calibration.skipped.is_empty(),
+        "{set}: {:?}",
+        calibration.skipped
+    );
+    let want = expected["laps"].as_array().unwrap();
+    assert_eq!(calibration.laps.len(), want.len(), "{set}: one lap per run");
+    for (i, (lap, want)) in calibration.laps.iter().zip(want).enumerate() {
+        assert_eq!(
+            lap.source, inputs[i].path,
+            "{set}: lap {i} comes from run {i}"
+        );
+        let direction = match want["direction"].as_str().unwrap() {
+            "cw" => Direction::Cw,
+            _ => Direction::Ccw,
+        };
+        assert_eq!(lap.window.direction, direction, "{set} run {}", i + 1);
+        assert_eq!(
+            lap.window.start_time_ns,
+            want["start_time_ns"].as_i64().unwrap(),
+            "{set} run {}: start",
+            i + 1
+        );
+        assert_eq!(
+            lap.window.end_time_ns,
+            want["end_time_ns"].as_i64().unwrap(),
+            "{set} run {}: end",
+            i + 1
+        );
+        let e = &want["error"];
+        assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-9);
+        assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            lap.error.theta_rad,
+            e["theta_rad"].as_f64().unwrap(),
+            epsilon = 1e-9
+        );
+    }
+    let u = &expected["umbmark"];
+    let f = &calibration.figures;
+    assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-9);
+    assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-9);
+    assert_abs_diff_eq!(
+        f.e_max_syst_m,
+        u["e_max_syst_m"].as_f64().unwrap(),
+        epsilon = 1e-9
+    );
+}
+
+#[test]
+fn every_run_of_the_plain_square_set_is_one_lap_and_agrees() {
+    check_set("230620202042");
+}
+
+#[test]
+fn every_run_of_the_set_with_heading_corrections_is_one_lap_and_agrees() {
+    check_set("231220200029");
+    // Its cw runs begin with a turn on the spot of about -5 deg, which is
+    // part of the lap.
+    let inputs: Vec<Input> = runs("231220200029")
+        .into_iter()
+        .map(|path| Input { path, bumps: false })
+        .collect();
+    let calibration = pipeline::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
+    let corrections: Vec<f64> = calibration
+        .laps
+        .iter()
+        .map(|l| l.window.heading_correction_rad.to_degrees())
+        .collect();
+    assert!(
+        corrections[1..3].iter().all(|d| (-8.0..-3.0).contains(d)),
+        "{corrections:?}"
+    );
+}
+
+#[test]
+fn the_plain_set_gives_the_original_authors_e_d() {
+    // Their MATLAB UMBmark over the same runs, first to last sample:
+    // E_d 0.998895, E_b 1.007290 (published). The rest-to-rest windows hold
+    // the same counts; the rest poses differ by the median of the rests.
+    let inputs: Vec<Input> = runs("230620202042")
+        .into_iter()
+        .map(|path| Input { path, bumps: false })
+        .collect();
+    let f = pipeline::calibrate(&inputs, &CalibrateOptions::default())
+        .unwrap()
+        .figures;
+    assert_abs_diff_eq!(f.e_d, 0.998895, epsilon = 5e-7);
+    assert_abs_diff_eq!(f.e_b, 1.007290, epsilon = 5e-5);
+}
