@@ -353,6 +353,10 @@ pub struct SimulateArgs {
     /// Rest after each lap, s.
     #[arg(long)]
     pub lap_pause_s: Option<f64>,
+    /// Set each lap off this share of an encoder period after a sample
+    /// (0 to 1), so motion starts and stops between samples.
+    #[arg(long, value_name = "SHARE")]
+    pub motion_phase: Option<f64>,
     /// Carry the robot back to the start between laps.
     #[arg(long)]
     pub carry_back: bool,
@@ -399,6 +403,9 @@ impl SimulateArgs {
         );
         if self.counter_bits.is_some() {
             config.counter_bits = self.counter_bits;
+        }
+        if self.motion_phase.is_some() {
+            config.motion_phase = self.motion_phase;
         }
         if self.carry_back {
             config.carry_back = true;

@@ -230,14 +230,15 @@ impl Stillness {
     }
 
     /// Where motion that follows starts: the last sample of the latest run
-    /// of equal counts that lasted `settle_ns`; or, when the counts never
-    /// stood still that long, where the stillness began; and whether they did.
+    /// of equal counts that lasted `settle_ns` (or of the stream's first
+    /// run); or, when the counts never stood still that long, where the
+    /// stillness began; and whether they stood still that long.
     fn start_index(&self, settle_ns: i64) -> (usize, bool) {
         self.runs()
             .into_iter()
             .rev()
             .find(|&run| self.lasts(run, settle_ns) || (run.0 == 0 && self.from_stream_start))
-            .map_or((0, false), |(_, last)| (last, true))
+            .map_or((0, false), |run| (run.1, self.lasts(run, settle_ns)))
     }
 
     /// Where the motion before ends: the first sample of the first run of
@@ -1074,5 +1075,213 @@ mod tests {
         }
         let one_lap = samples(&square(1.0, 0.0)).len();
         assert!(held <= one_lap + 1, "held {held}, a lap has {one_lap}");
+    }
+
+    /// 100 Hz samples from per-step count changes (left, right), from zero.
+    fn from_steps(steps: &[(i64, i64)]) -> Vec<EncoderSample> {
+        let mut sample = EncoderSample {
+            time_ns: 0,
+            left_ticks: 0,
+            right_ticks: 0,
+        };
+        let mut out = vec![sample];
+        for &(left, right) in steps {
+            sample.time_ns += 10_000_000;
+            sample.left_ticks += left;
+            sample.right_ticks += right;
+            out.push(sample);
+        }
+        out
+    }
+
+    /// The per-step count changes of `moves`, up to their last change.
+    fn steps(moves: &[Move]) -> Vec<(i64, i64)> {
+        let mut steps: Vec<(i64, i64)> = samples(moves)
+            .windows(2)
+            .map(|w| {
+                (
+                    w[1].left_ticks - w[0].left_ticks,
+                    w[1].right_ticks - w[0].right_ticks,
+                )
+            })
+            .collect();
+        while steps.last() == Some(&(0, 0)) {
+            steps.pop();
+        }
+        steps
+    }
+
+    fn rest(steps: usize) -> Vec<(i64, i64)> {
+        vec![(0, 0); steps]
+    }
+
+    fn laps_of(all: &[EncoderSample]) -> (Vec<LapWindow>, Vec<Skipped>) {
+        let mut laps = Vec::new();
+        let mut skipped = Vec::new();
+        for found in find_laps(
+            params(),
+            Some(SIDE_M),
+            LapOptions::default(),
+            all.iter().copied(),
+        ) {
+            match found {
+                Found::Lap(lap) => laps.push(lap),
+                Found::Skipped(s) => skipped.push(s),
+            }
+        }
+        (laps, skipped)
+    }
+
+    /// Dead reckoning over every one of `samples`.
+    fn reckon(samples: &[EncoderSample]) -> Pose2 {
+        let (pose, _) = crate::odometry::integrate(params(), samples);
+        pose
+    }
+
+    /// A lap whose motion begins with `first` and ends with `last`, between
+    /// rests of 1 s: it starts at the sample before `first` and ends at the
+    /// sample after `last`, and holds every count between.
+    fn check_single_count_ends(first: (i64, i64), last: (i64, i64)) {
+        let mut program = rest(100);
+        program.push(first);
+        program.extend(steps(&square(1.0, 0.0)));
+        program.push(last);
+        program.extend(rest(100));
+        let all = from_steps(&program);
+        let (laps, skipped) = laps_of(&all);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(laps.len(), 1);
+        let lap = &laps[0];
+        assert_eq!(
+            lap.start_time_ns, all[100].time_ns,
+            "the sample before the first count"
+        );
+        let last_change = all
+            .windows(2)
+            .rposition(|w| !same_counts(&w[0], &w[1]))
+            .unwrap()
+            + 1;
+        assert_eq!(
+            lap.end_time_ns, all[last_change].time_ns,
+            "the sample of the last count"
+        );
+        assert_eq!(lap.settled, Settled::default());
+        assert_eq!(lap.encoders.first(), Some(&all[100]));
+        assert_eq!(lap.encoders.last(), Some(&all[last_change]));
+        let whole = reckon(&all[100..=last_change]);
+        let lap_pose = reckon(&lap.encoders);
+        assert!(
+            (whole.translation.vector - lap_pose.translation.vector).norm() < 1e-12,
+            "{whole} {lap_pose}"
+        );
+    }
+
+    #[test]
+    fn a_first_and_a_last_step_of_one_count_are_in_the_lap() {
+        check_single_count_ends((1, 1), (1, 1));
+    }
+
+    #[test]
+    fn a_first_and_a_last_step_of_one_count_on_one_wheel_are_in_the_lap() {
+        check_single_count_ends((0, 1), (1, 0));
+    }
+
+    #[test]
+    fn creep_between_single_samples_of_no_change_stays_in_the_lap() {
+        // Single counts, each followed by one sample of no change, before
+        // the motion and after it, as real robots creep.
+        let creep = [(0, 1), (0, 0), (1, 0), (0, 0), (0, 1)];
+        let mut program = rest(100);
+        program.extend(creep);
+        program.extend(steps(&square(-1.0, 0.0)));
+        program.extend(creep);
+        program.extend(rest(100));
+        let all = from_steps(&program);
+        let (laps, skipped) = laps_of(&all);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(laps[0].start_time_ns, all[100].time_ns);
+        assert_eq!(laps[0].end_time_ns, all[all.len() - 101].time_ns);
+        assert_eq!(laps[0].settled, Settled::default());
+    }
+
+    #[test]
+    fn counts_that_dither_at_rest_give_the_boundary_where_the_dithering_began() {
+        // A lap, a rest during which the right wheel dithers by one count
+        // at every sample, a second lap, a quiet rest.
+        let dither: Vec<(i64, i64)> = (0..200)
+            .map(|i| (0, if i % 2 == 0 { 1 } else { -1 }))
+            .collect();
+        let mut program = rest(100);
+        program.extend(steps(&square(1.0, 0.0)));
+        let first_end = program.len();
+        program.extend(&dither);
+        let second_start = program.len();
+        program.extend(steps(&square(1.0, 0.0)));
+        program.extend(rest(100));
+        let all = from_steps(&program);
+        let (laps, skipped) = laps_of(&all);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(laps.len(), 2);
+        assert_eq!(
+            laps[0].settled,
+            Settled {
+                start: true,
+                end: false
+            }
+        );
+        assert_eq!(laps[0].end_time_ns, all[first_end].time_ns);
+        assert_eq!(
+            laps[1].settled,
+            Settled {
+                start: false,
+                end: true
+            }
+        );
+        assert_eq!(laps[1].start_time_ns, laps[0].end_time_ns);
+        assert!(laps[1].start_time_ns < all[second_start].time_ns);
+        // The dithering cancels: the second lap's dead reckoning is its own.
+        let lap_pose = reckon(&laps[1].encoders);
+        assert!(
+            lap_pose.translation.vector.norm() < 0.2 * SIDE_M,
+            "{lap_pose}"
+        );
+    }
+
+    #[test]
+    fn a_small_turn_before_the_first_leg_is_part_of_the_lap() {
+        let mut moves = vec![Rest(1.0), Turn(-5.5)];
+        moves.extend(square(-1.0, 0.0));
+        let (laps, skipped) = run(&moves);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(laps.len(), 1);
+        assert!(
+            (laps[0].heading_correction_rad.to_degrees() + 5.5).abs() < 0.1,
+            "{}",
+            laps[0].heading_correction_rad.to_degrees()
+        );
+        // Rest to rest: the lap starts before the correction.
+        assert_eq!(laps[0].start_time_ns, samples(&moves)[100].time_ns);
+
+        let mut moves = vec![Rest(1.0), Turn(-30.0), Rest(1.0)];
+        moves.extend(square(-1.0, 0.0));
+        let (laps, skipped) = run(&moves);
+        assert_eq!(laps.len(), 1, "the square after it is still a lap");
+        assert!(
+            skipped[0]
+                .reason
+                .contains("a turn of -30.0 deg where a leg was expected"),
+            "{skipped:?}"
+        );
+    }
+
+    #[test]
+    fn a_lap_is_held_until_the_rest_after_it_is_known() {
+        let moves = program(vec![square(1.0, 0.0)]);
+        let all = samples(&moves);
+        let (laps, _) = laps_of(&all);
+        let lap = &laps[0];
+        let min_rest_ns = (LapOptions::default().min_rest_s * 1e9) as i64;
+        assert_eq!(lap.rest_after_ns, lap.end_time_ns + min_rest_ns);
+        assert_eq!(lap.rest_before_ns, lap.start_time_ns - min_rest_ns);
     }
 }

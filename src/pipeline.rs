@@ -977,6 +977,25 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         }
     }
 
+    for (i, lap) in laps.iter().enumerate() {
+        let settled = lap.window.settled;
+        let sides: Vec<&str> = [
+            (!settled.start, "before its start"),
+            (!settled.end, "after its end"),
+        ]
+        .into_iter()
+        .filter_map(|(unsettled, side)| unsettled.then_some(side))
+        .collect();
+        if !sides.is_empty() {
+            warnings.push(format!(
+                "lap {} ({}): the counts did not stand still for {} s {} (a wheel dithering at rest, or the recording starting or ending in motion); the boundary is where the stillness began",
+                i + 1,
+                lap.source.display(),
+                LapOptions::default().settle_s,
+                sides.join(" and ")
+            ));
+        }
+    }
     let (square_side_m, square_side_estimated) = match robot.square_side_m {
         Some(side) => (side, false),
         None => {

@@ -124,6 +124,11 @@ pub struct SimConfig {
     pub corner_pause_s: f64,
     /// Rest after each lap (and after carrying), s.
     pub lap_pause_s: f64,
+    /// Where in an encoder period each lap sets off, as a share of the
+    /// period (0 to 1): motion then starts between two samples (and, as the
+    /// motion's length is not a whole number of periods, stops between
+    /// two). Unset: each lap sets off when the rest before it ends.
+    pub motion_phase: Option<f64>,
     /// Carry the robot back to the start pose between laps (encoders stand still).
     pub carry_back: bool,
     /// How long carrying takes, s.
@@ -163,6 +168,7 @@ impl Default for SimConfig {
             bump_loss_m: 0.002,
             corner_pause_s: 0.0,
             lap_pause_s: 2.0,
+            motion_phase: None,
             carry_back: false,
             carry_s: 5.0,
             start_pose: [0.0, 0.0, 0.0],
@@ -204,8 +210,24 @@ pub struct Simulation {
     pub encoders: Vec<EncoderSample>,
     /// Ground-truth samples (with noise), by time.
     pub ground_truth: Vec<PoseSample>,
+    /// Each lap's true motion: when the wheels set off and came to rest,
+    /// and the true poses there.
+    pub lap_motion: Vec<LapMotion>,
     /// The configuration that made it.
     pub config: SimConfig,
+}
+
+/// One simulated lap's true motion, rest to rest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LapMotion {
+    /// When the wheels set off, ns.
+    pub start_ns: i64,
+    /// When they came to rest after the last turn, ns.
+    pub end_ns: i64,
+    /// The true pose at rest before the lap, world frame.
+    pub start_in_world: Pose2,
+    /// The true pose at rest after it, world frame.
+    pub end_in_world: Pose2,
 }
 
 /// A stretch of the timeline with one kind of motion.
@@ -423,6 +445,17 @@ impl Builder<'_> {
         }
     }
 
+    /// Rests until `phase` of an encoder period after a sample time.
+    fn rest_until_phase(&mut self, phase: f64) {
+        let period_ns = 1e9 / self.config.encoder_hz;
+        let since_ns = (self.now_ns - self.config.start_time_ns) as f64;
+        let periods = ((since_ns / period_ns) - phase).ceil() + phase;
+        let target_ns = self.config.start_time_ns + (periods * period_ns).round() as i64;
+        if target_ns > self.now_ns {
+            self.push(target_ns - self.now_ns, Motion::Still);
+        }
+    }
+
     fn slip(&mut self, sigma: f64) -> f64 {
         if sigma > 0.0 {
             1.0 + Normal::new(0.0, sigma)
@@ -586,6 +619,13 @@ fn check(config: &SimConfig) -> Result<Vec<LapSpec>, String> {
             return Err(format!("{key} must be zero or positive, got {value}"));
         }
     }
+    if let Some(phase) = config.motion_phase
+        && !(0.0..1.0).contains(&phase)
+    {
+        return Err(format!(
+            "motion_phase must be from 0 to less than 1, got {phase}"
+        ));
+    }
     if let Some(bits) = config.counter_bits
         && !(2..=63).contains(&bits)
     {
@@ -620,8 +660,19 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
         wheel_rad: [0.0, 0.0],
     };
     builder.rest(config.lap_pause_s.max(1.0));
+    let mut lap_motion = Vec::with_capacity(laps.len());
     for (i, &lap) in laps.iter().enumerate() {
+        if let Some(phase) = config.motion_phase {
+            builder.rest_until_phase(phase);
+        }
+        let (start_ns, start_in_world) = (builder.now_ns, builder.pose);
         builder.lap(lap);
+        lap_motion.push(LapMotion {
+            start_ns,
+            end_ns: builder.now_ns,
+            start_in_world,
+            end_in_world: builder.pose,
+        });
         builder.rest(config.lap_pause_s);
         if config.carry_back && i + 1 < laps.len() {
             builder.push(seconds_ns(config.carry_s), Motion::Carry { to: start_pose });
@@ -704,6 +755,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
         truth,
         encoders,
         ground_truth,
+        lap_motion,
         config: config.clone(),
     })
 }

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use crate::{
     config::{RobotParams, Ros2Params},
     exact::{ExactError, WheelErrors},
+    laps::Settled,
     pipeline::{Calibration, ExactCalibration, SkippedStretch},
     umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
@@ -113,6 +114,15 @@ pub struct LapReport {
     pub legs_m: [f64; 4],
     /// Corner turns seen by the nominal odometry, deg.
     pub turns_deg: [f64; 4],
+    /// A turn on the spot before the first leg (a heading correction), deg;
+    /// 0 when the lap starts with its leg.
+    #[serde(default)]
+    pub heading_correction_deg: f64,
+    /// Whether the counts stood still at the lap's start and end; where
+    /// they did not (a wheel dithering at rest, a recording that starts or
+    /// ends in motion) the boundary is where the stillness began.
+    #[serde(default)]
+    pub settled: Settled,
     /// Predicted 95% ellipse of the return position, lap-start frame.
     #[serde(default)]
     pub ellipse_95: Option<Ellipse>,
@@ -295,6 +305,8 @@ impl Report {
                     error_after: lap.error_after,
                     legs_m: lap.window.legs_m,
                     turns_deg: lap.window.turns_rad.map(f64::to_degrees),
+                    heading_correction_deg: lap.window.heading_correction_rad.to_degrees(),
+                    settled: lap.window.settled,
                     ellipse_95: lap.ellipse_95,
                     spread: lap.spread,
                 })
