@@ -1,8 +1,9 @@
 //! Recordings written by an independent simulator and MCAP writer
 //! (`fixtures/independent/make_recordings.py`: Python `mcap` and `protobuf`,
 //! a closed-loop robot): every lap is found with its direction, the lap
-//! errors agree with the script's own computation to 1e-6 m and 1e-6 rad,
-//! and E_d, E_b agree to 1e-7.
+//! errors agree with the script's own rest-to-rest computation to 1e-9 m and 1e-9 rad,
+//! and E_d, E_b agree to 1e-9. One recording sets each motion off and stops
+//! it between encoder samples.
 
 mod common;
 
@@ -13,7 +14,11 @@ use umbmark::umbmark::Direction;
 fn laps_and_figures_agree_with_the_independent_computation() {
     let dir = common::fixture("independent");
     let mut checked = 0;
-    for name in ["independent-chunked", "independent-unindexed"] {
+    for name in [
+        "independent-chunked",
+        "independent-unindexed",
+        "independent-between-samples",
+    ] {
         let expected: serde_json::Value = serde_json::from_slice(
             &std::fs::read(dir.join(format!("{name}.expected.json"))).unwrap(),
         )
@@ -43,19 +48,19 @@ fn laps_and_figures_agree_with_the_independent_computation() {
                 "{name}"
             );
             let e = &want["error"];
-            assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-6);
-            assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-6);
+            assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-9);
+            assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-9);
             assert_abs_diff_eq!(
                 lap.error.theta_rad,
                 e["theta_rad"].as_f64().unwrap(),
-                epsilon = 1e-6
+                epsilon = 1e-9
             );
             checked += 1;
         }
         let u = &expected["umbmark"];
         let f = &calibration.figures;
-        assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-7);
-        assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-7);
+        assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-9);
+        assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-9);
         assert_abs_diff_eq!(
             f.alpha_deg,
             u["alpha_deg"].as_f64().unwrap(),
@@ -68,7 +73,7 @@ fn laps_and_figures_agree_with_the_independent_computation() {
             epsilon = 1e-9
         );
     }
-    assert_eq!(checked, 16);
+    assert_eq!(checked, 20);
 }
 
 /// Issue 9: the exact calibration recovers the true errors the independent
@@ -77,7 +82,11 @@ fn laps_and_figures_agree_with_the_independent_computation() {
 #[test]
 fn exact_calibration_recovers_the_independent_simulators_errors() {
     let dir = common::fixture("independent");
-    for name in ["independent-chunked", "independent-unindexed"] {
+    for name in [
+        "independent-chunked",
+        "independent-unindexed",
+        "independent-between-samples",
+    ] {
         let expected: serde_json::Value = serde_json::from_slice(
             &std::fs::read(dir.join(format!("{name}.expected.json"))).unwrap(),
         )
