@@ -99,7 +99,7 @@ fn every_run_of_the_plain_square_set_is_one_lap_and_agrees() {
 #[test]
 fn every_run_of_the_set_with_heading_corrections_is_one_lap_and_agrees() {
     check_set("231220200029");
-    // Its cw runs begin with a turn on the spot of about -5 deg, which is
+    // Runs 2 to 4 begin with a turn on the spot of about -5 deg, which is
     // part of the lap.
     let inputs: Vec<Input> = runs("231220200029")
         .into_iter()
@@ -112,7 +112,7 @@ fn every_run_of_the_set_with_heading_corrections_is_one_lap_and_agrees() {
         .map(|l| l.window.heading_correction_rad.to_degrees())
         .collect();
     assert!(
-        corrections[1..3].iter().all(|d| (-8.0..-3.0).contains(d)),
+        corrections[1..4].iter().all(|d| (-8.0..-3.0).contains(d)),
         "{corrections:?}"
     );
 }

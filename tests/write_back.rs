@@ -268,3 +268,89 @@ fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
         .1;
     assert_eq!(raw["topicPath"], umbmark::export::CALIBRATION_TOPIC);
 }
+
+/// The written odometry is re-anchored at each lap's rest-to-rest start, so
+/// at the lap's end it stands where the lap's own dead reckoning ends; the
+/// scene marks the rest poses. Laps set off between encoder samples, as
+/// they do on real robots.
+#[test]
+fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
+    use umbmark::{
+        math::{Pose2, pose2},
+        pipeline::{self, CalibrateOptions, Input},
+        samples::Sample,
+        simulate::SimConfig,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let config = SimConfig {
+        laps: "cw,ccw".into(),
+        square_side_m: 1.5,
+        e_d: 1.003,
+        e_b: 0.99,
+        encoder_hz: 50.0,
+        motion_phase: Some(0.5),
+        start_pose: [2.0, 1.0, 0.4],
+        ..SimConfig::default()
+    };
+    let (_, path) = common::simulated(dir.path(), "run.mcap", &config);
+    let calibration = pipeline::calibrate(
+        &[Input {
+            path: path.clone(),
+            bumps: false,
+        }],
+        &CalibrateOptions::default(),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let output = umbmark(&[
+        "calibrate",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        common::text(&output.stderr)
+    );
+    let written = out.join("run/run.umbmark.mcap");
+    let summary = read::quick_summary(&written).unwrap();
+    let selection = read::select_channels(
+        &summary,
+        &read::SelectOptions {
+            encoders_topic: None,
+            ground_truth_topic: Some("/umbmark/odometry/raw".into()),
+        },
+    )
+    .unwrap();
+    let mut raw: Vec<(i64, Pose2)> = Vec::new();
+    read::read_samples(&summary, &selection, &Default::default(), |sample| {
+        if let Sample::Pose(p) = sample {
+            raw.push((p.time_ns, p.pose_in_world));
+        }
+    })
+    .unwrap();
+    assert_eq!(calibration.laps.len(), 2);
+    for lap in &calibration.laps {
+        let at = |t: i64| raw.iter().find(|(time, _)| *time == t).map(|(_, p)| *p);
+        let start = at(lap.window.start_time_ns).expect("a pose at the lap's start");
+        assert!(
+            (start.translation.vector - lap.start_in_world.translation.vector).norm() < 1e-9,
+            "{start} {}",
+            lap.start_in_world
+        );
+        let absolute = lap.absolute_in_lap;
+        let calculated = pose2(
+            absolute.translation.x - lap.error.x_m,
+            absolute.translation.y - lap.error.y_m,
+            absolute.rotation.angle() - lap.error.theta_rad,
+        );
+        let end = at(lap.window.end_time_ns).expect("a pose at the lap's end");
+        let want = lap.start_in_world * calculated;
+        assert!(
+            (end.translation.vector - want.translation.vector).norm() < 1e-9,
+            "{end} {want}"
+        );
+    }
+}

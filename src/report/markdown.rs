@@ -266,6 +266,19 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         )?;
     }
     writeln!(out)?;
+    let corrections: Vec<String> = report
+        .laps
+        .iter()
+        .filter(|l| l.heading_correction_deg != 0.0)
+        .map(|l| format!("lap {} {:+.1} deg", l.index, l.heading_correction_deg))
+        .collect();
+    if !corrections.is_empty() {
+        writeln!(
+            out,
+            "Turns on the spot before the first leg (heading corrections, part of the lap): {}.\n",
+            corrections.join(", ")
+        )?;
+    }
     if !report.skipped.is_empty() {
         writeln!(out, "## Skipped\n")?;
         writeln!(out, "| input | start (s) | end (s) | reason |")?;
@@ -291,7 +304,7 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
     }
     writeln!(
         out,
-        "Times are seconds from the first lap's start; errors are `absolute - calculated` in each lap's start frame (x along the first leg, y to the left)."
+        "Times are seconds from the first lap's start; laps run from rest to rest; errors are `absolute - calculated` in each lap's start frame (the pose at rest before it: x along its heading, y to the left)."
     )
 }
 
