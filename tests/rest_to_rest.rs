@@ -12,7 +12,7 @@ mod common;
 use umbmark::{
     math::{Pose2, heading_rad, wrap_angle_rad},
     samples::EncoderSample,
-    simulate::{LapMotion, SimConfig},
+    simulate::{LapMotion, SimConfig, Simulation},
 };
 
 /// The change of a count from `a` to `b`, modulo `2^bits` when they wrap.
@@ -59,7 +59,16 @@ fn expected_error(encoders: &[EncoderSample], lap: &LapMotion, config: &SimConfi
 fn check(name: &str, config: SimConfig) {
     let dir = tempfile::tempdir().unwrap();
     let (simulation, path) = common::simulated(dir.path(), "run.mcap", &config);
-    let calibration = common::calibrate(&path);
+    check_recording(name, &path, &simulation, &config);
+}
+
+fn check_recording(
+    name: &str,
+    path: &std::path::Path,
+    simulation: &Simulation,
+    config: &SimConfig,
+) {
+    let calibration = common::calibrate(path);
     assert!(
         calibration.skipped.is_empty(),
         "{name}: {:?}",
@@ -77,7 +86,7 @@ fn check(name: &str, config: SimConfig) {
         .zip(&simulation.lap_motion)
         .enumerate()
     {
-        let want = expected_error(&simulation.encoders, motion, &config);
+        let want = expected_error(&simulation.encoders, motion, config);
         let got = [lap.error.x_m, lap.error.y_m, lap.error.theta_rad];
         for (g, w) in got.iter().zip(want) {
             assert!(
@@ -209,4 +218,17 @@ fn the_phase_sets_each_lap_off_between_samples() {
     let first = simulation.lap_motion[0];
     let offset = (first.start_ns - config.start_time_ns).rem_euclid(1_000_000_000 / 100);
     assert_eq!(offset, 0);
+}
+
+#[test]
+fn the_committed_fixture_agrees_rest_to_rest() {
+    let toml_path = common::fixture("umbmark-between-samples.toml");
+    let config: SimConfig = toml::from_str(&std::fs::read_to_string(&toml_path).unwrap()).unwrap();
+    let simulation = umbmark::simulate::simulate(&config).unwrap();
+    check_recording(
+        "umbmark-between-samples.mcap",
+        &common::fixture("umbmark-between-samples.mcap"),
+        &simulation,
+        &config,
+    );
 }
