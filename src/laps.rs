@@ -185,15 +185,28 @@ struct Stillness {
     /// Whether `samples[0]` is the stream's first sample (nothing is known
     /// before it, so motion may start there).
     from_stream_start: bool,
+    /// How long a run of equal counts must last to count as standing still, ns.
+    settle_ns: i64,
+    /// The runs of equal counts, as (first, last) indices into `samples`.
+    runs: Vec<(usize, usize)>,
+    /// The first and the latest of `runs` that lasted `settle_ns`.
+    first_long: Option<usize>,
+    latest_long: Option<usize>,
 }
 
 impl Stillness {
-    fn new(first: EncoderSample, from_stream_start: bool) -> Self {
-        Self {
+    fn new(first: EncoderSample, from_stream_start: bool, settle_ns: i64) -> Self {
+        let mut still = Self {
             since: first,
             samples: vec![first],
             from_stream_start,
-        }
+            settle_ns,
+            runs: Vec::new(),
+            first_long: None,
+            latest_long: None,
+        };
+        still.index_runs();
+        still
     }
 
     fn push(&mut self, sample: EncoderSample) {
@@ -210,52 +223,73 @@ impl Stillness {
             self.samples
                 .drain(1..self.samples.len() - MAX_STILL_SAMPLES / 2);
             self.from_stream_start = false;
+            self.index_runs();
+            return;
+        }
+        let last = self.samples.len() - 1;
+        self.extend_runs(last);
+    }
+
+    /// Files sample `i`, the last, into the runs.
+    fn extend_runs(&mut self, i: usize) {
+        match self.runs.last_mut() {
+            Some(run) if same_counts(&self.samples[run.1], &self.samples[i]) => run.1 = i,
+            _ => self.runs.push((i, i)),
+        }
+        let k = self.runs.len() - 1;
+        if self.lasts(self.runs[k]) {
+            self.first_long.get_or_insert(k);
+            self.latest_long = Some(k);
         }
     }
 
-    /// The runs of equal counts, as (first, last) indices into `samples`.
-    fn runs(&self) -> Vec<(usize, usize)> {
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        for (i, sample) in self.samples.iter().enumerate() {
-            match runs.last_mut() {
-                Some((_, last)) if same_counts(&self.samples[*last], sample) => *last = i,
-                _ => runs.push((i, i)),
-            }
+    /// Finds the runs of `samples` afresh.
+    fn index_runs(&mut self) {
+        self.runs.clear();
+        self.first_long = None;
+        self.latest_long = None;
+        for i in 0..self.samples.len() {
+            self.extend_runs(i);
         }
-        runs
     }
 
-    fn lasts(&self, (first, last): (usize, usize), settle_ns: i64) -> bool {
-        self.samples[last].time_ns - self.samples[first].time_ns >= settle_ns
+    /// Drops the samples before `first`, which the movement before took.
+    fn drop_before(&mut self, first: usize) {
+        if first > 0 {
+            self.samples.drain(..first);
+            self.index_runs();
+        }
+    }
+
+    fn lasts(&self, (first, last): (usize, usize)) -> bool {
+        self.samples[last].time_ns - self.samples[first].time_ns >= self.settle_ns
     }
 
     /// Where motion that follows starts: the last sample of the latest run
-    /// of equal counts that lasted `settle_ns` (or of the stream's first
+    /// of equal counts that lasted the settle time (or of the stream's first
     /// run); or, when the counts never stood still that long, where the
     /// stillness began; and whether they stood still that long.
-    fn start_index(&self, settle_ns: i64) -> (usize, bool) {
-        self.runs()
-            .into_iter()
-            .rev()
-            .find(|&run| self.lasts(run, settle_ns) || (run.0 == 0 && self.from_stream_start))
-            .map_or((0, false), |run| (run.1, self.lasts(run, settle_ns)))
+    fn start_index(&self) -> (usize, bool) {
+        match self.latest_long {
+            Some(k) => (self.runs[k].1, true),
+            None if self.from_stream_start => (self.runs[0].1, false),
+            None => (0, false),
+        }
     }
 
     /// Where the motion before ends: the first sample of the first run of
-    /// equal counts that lasted `settle_ns`, if there is one yet; at the
+    /// equal counts that lasted the settle time, if there is one yet; at the
     /// stream's end the last run counts too (nothing is known after it).
-    fn end_index(&self, settle_ns: i64, stream_ended: bool) -> Option<usize> {
-        let runs = self.runs();
-        runs.iter()
-            .find(|&&run| self.lasts(run, settle_ns))
-            .or(runs.last().filter(|_| stream_ended))
-            .map(|&(first, _)| first)
+    fn end_index(&self, stream_ended: bool) -> Option<usize> {
+        self.first_long
+            .map(|k| self.runs[k].0)
+            .or_else(|| stream_ended.then(|| self.runs[self.runs.len() - 1].0))
     }
 
     /// The earliest time a movement starting after this stillness may take
     /// its rest from (its start only moves later as samples come).
-    fn earliest_rest_ns(&self, settle_ns: i64, min_rest_ns: i64) -> i64 {
-        let (anchor, _) = self.start_index(settle_ns);
+    fn earliest_rest_ns(&self, min_rest_ns: i64) -> i64 {
+        let (anchor, _) = self.start_index();
         self.samples[0]
             .time_ns
             .max(self.samples[anchor].time_ns - min_rest_ns)
@@ -388,7 +422,7 @@ impl Segmenter {
     /// Feeds the next sample (in time order).
     pub fn push(&mut self, sample: EncoderSample) {
         let Some(last) = self.last.replace(sample) else {
-            self.still = Some(Stillness::new(sample, true));
+            self.still = Some(Stillness::new(sample, true, self.settle_ns()));
             return;
         };
         let dt_s = (sample.time_ns - last.time_ns) as f64 * 1e-9;
@@ -404,14 +438,14 @@ impl Segmenter {
             let (min_rest_ns, settle_ns) = (self.min_rest_ns(), self.settle_ns());
             let still = self
                 .still
-                .get_or_insert_with(|| Stillness::new(last, false));
+                .get_or_insert_with(|| Stillness::new(last, false, settle_ns));
             still.push(sample);
             let still_ns = sample.time_ns - still.since.time_ns;
             if self.moving.is_some() && still_ns >= min_rest_ns {
                 // A rest: the movement ends where the counts came to a
                 // standstill; a wheel that dithers on ends it where the
                 // dithering began.
-                match still.end_index(settle_ns, false) {
+                match still.end_index(false) {
                     Some(end) => self.end_movement(end, true),
                     None if still_ns >= 2 * min_rest_ns => self.end_movement(0, false),
                     None => {}
@@ -432,7 +466,7 @@ impl Segmenter {
             }
             (Some(_), None) => {}
             (None, still) => {
-                let still = still.unwrap_or_else(|| Stillness::new(last, false));
+                let still = still.unwrap_or_else(|| Stillness::new(last, false, self.settle_ns()));
                 self.start_movement(still);
             }
         }
@@ -453,7 +487,7 @@ impl Segmenter {
 
     /// Starts a movement after `still`, where its counts last stood still.
     fn start_movement(&mut self, still: Stillness) {
-        let (anchor, settled) = still.start_index(self.settle_ns());
+        let (anchor, settled) = still.start_index();
         let start = still.samples[anchor];
         self.release(start.time_ns);
         if let Some(previous) = self.candidate.back_mut() {
@@ -482,7 +516,7 @@ impl Segmenter {
         };
         movement.samples.extend_from_slice(&still.samples[1..=end]);
         movement.settled.end = settled;
-        still.samples.drain(..end);
+        still.drop_before(end);
         self.push_movement(movement);
         self.settle();
     }
@@ -510,7 +544,7 @@ impl Segmenter {
         {
             // The stream ends during a stillness shorter than a rest: it
             // ends the movement as a rest would.
-            let end = still.end_index(self.settle_ns(), true);
+            let end = still.end_index(true);
             self.end_movement(end.unwrap_or(0), end.is_some());
         }
         if let Some(last) = self.last {
@@ -555,7 +589,7 @@ impl Segmenter {
             .or_else(|| {
                 self.still
                     .as_ref()
-                    .map(|s| s.earliest_rest_ns(self.settle_ns(), self.min_rest_ns()))
+                    .map(|s| s.earliest_rest_ns(self.min_rest_ns()))
             })
     }
 
@@ -1283,5 +1317,27 @@ mod tests {
         let min_rest_ns = (LapOptions::default().min_rest_s * 1e9) as i64;
         assert_eq!(lap.rest_after_ns, lap.end_time_ns + min_rest_ns);
         assert_eq!(lap.rest_before_ns, lap.start_time_ns - min_rest_ns);
+    }
+
+    #[test]
+    fn a_long_rest_holds_few_samples_even_when_a_wheel_dithers() {
+        let mut segmenter = Segmenter::new(params(), Some(SIDE_M), LapOptions::default());
+        let quiet = from_steps(&rest(100_000));
+        for sample in &quiet {
+            segmenter.push(*sample);
+        }
+        assert_eq!(segmenter.still.as_ref().map(|s| s.samples.len()), Some(2));
+        let dither: Vec<(i64, i64)> = (0..200_000)
+            .map(|i| (if i % 2 == 0 { 1 } else { -1 }, 0))
+            .collect();
+        for sample in from_steps(&dither) {
+            segmenter.push(EncoderSample {
+                time_ns: sample.time_ns + quiet[quiet.len() - 1].time_ns,
+                ..sample
+            });
+        }
+        let held = segmenter.still.as_ref().map_or(0, |s| s.samples.len());
+        assert!(held <= MAX_STILL_SAMPLES, "{held}");
+        assert!(segmenter.found.is_empty());
     }
 }
