@@ -106,6 +106,14 @@ pub struct LapReport {
     pub start_time_ns: i64,
     /// End, ns since the epoch.
     pub end_time_ns: i64,
+    /// The pose at rest before the lap is the median of the ground truth
+    /// from here to the start, ns since the epoch.
+    #[serde(default)]
+    pub rest_before_ns: i64,
+    /// The pose at rest after the lap is the median of the ground truth
+    /// from the end to here, ns since the epoch.
+    #[serde(default)]
+    pub rest_after_ns: i64,
     /// Return error with the nominal parameters.
     pub error: ReturnError,
     /// Return error with the corrected parameters.
@@ -301,6 +309,8 @@ impl Report {
                     bumps: lap.bumps,
                     start_time_ns: lap.window.start_time_ns,
                     end_time_ns: lap.window.end_time_ns,
+                    rest_before_ns: lap.window.rest_before_ns,
+                    rest_after_ns: lap.window.rest_after_ns,
                     error: lap.error,
                     error_after: lap.error_after,
                     legs_m: lap.window.legs_m,

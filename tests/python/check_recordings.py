@@ -8,8 +8,9 @@
    PoseInFrame ground truth, the umbmark.robot record, a chunked zstd file
    with summary and indexes.
 2. `umbmark calibrate`'s lap errors and figures agree with a computation
-   done here from the decoded messages (midpoint dead reckoning, the ground
-   truth where the robot stands at each lap's start and end).
+   done here from the decoded messages (midpoint dead reckoning over the
+   lap's encoder samples, the rest poses as the median of the ground truth
+   over each rest the report names, in the frame of its first sample).
 
 usage: check_recordings.py UMBMARK_BINARY
 """
@@ -23,6 +24,8 @@ from pathlib import Path
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
+
+import rest
 
 ROOT = Path(__file__).resolve().parents[2]
 FAILURES = []
@@ -82,7 +85,8 @@ def tick_delta(a, b, bits):
     return d
 
 
-def lap_error(encoders, poses, robot, start, end):
+def lap_error(encoders, poses, robot, lap):
+    start, end = lap["start_time_ns"], lap["end_time_ns"]
     b = float(robot["wheelbase_m"])
     m_per_tick = math.pi * float(robot["wheel_diameter_m"]) / float(robot["ticks_per_rev"])
     bits = int(robot["counter_bits"]) if "counter_bits" in robot else None
@@ -92,12 +96,7 @@ def lap_error(encoders, poses, robot, start, end):
         dl, dr = tick_delta(l0, l1, bits) * m_per_tick, tick_delta(r0, r1, bits) * m_per_tick
         d, dth = (dl + dr) / 2, (dr - dl) / b
         x, y, th = x + d * math.cos(th + dth / 2), y + d * math.sin(th + dth / 2), th + dth
-    p0 = max((p for p in poses if p[0] <= start), key=lambda p: p[0])[1]
-    p1 = min((p for p in poses if p[0] >= end), key=lambda p: p[0])[1]
-    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
-    c, s = math.cos(p0[2]), math.sin(p0[2])
-    ax, ay = c * dx + s * dy, -s * dx + c * dy
-    ath = p1[2] - p0[2]
+    ax, ay, ath = rest.absolute(poses, lap)
     return ax - x, ay - y, math.atan2(math.sin(ath - th), math.cos(ath - th))
 
 
@@ -108,9 +107,9 @@ def check_calibration(binary, path, encoders, poses, robot):
         report = json.loads((Path(out) / path.stem / "report.json").read_text())
     cg = {"cw": [0, 0, 0], "ccw": [0, 0, 0]}
     for lap in report["laps"]:
-        ex, ey, eth = lap_error(encoders, poses, robot, lap["start_time_ns"], lap["end_time_ns"])
+        ex, ey, eth = lap_error(encoders, poses, robot, lap)
         e = lap["error"]
-        check(abs(ex - e["x_m"]) < 1e-6 and abs(ey - e["y_m"]) < 1e-6 and abs(eth - e["theta_rad"]) < 1e-6,
+        check(abs(ex - e["x_m"]) < 1e-9 and abs(ey - e["y_m"]) < 1e-9 and abs(eth - e["theta_rad"]) < 1e-9,
               f"{path.name} lap {lap['index']}: here ({ex}, {ey}, {eth}), umbmark {e}")
         acc = cg[lap["direction"]]
         acc[0] += ex
@@ -123,7 +122,7 @@ def check_calibration(binary, path, encoders, poses, robot):
     radius = (side / 2) / math.sin(math.radians(beta) / 2)
     e_d, e_b = (radius + b / 2) / (radius - b / 2), 90 / (90 - alpha)
     u = report["umbmark"]
-    check(abs(u["e_d"] - e_d) < 1e-7 and abs(u["e_b"] - e_b) < 1e-7,
+    check(abs(u["e_d"] - e_d) < 1e-9 and abs(u["e_b"] - e_b) < 1e-9,
           f"{path.name}: E_d, E_b here {e_d}, {e_b}; umbmark {u['e_d']}, {u['e_b']}")
     print(f"{path.name}: {len(report['laps'])} laps agree; E_d {e_d:.7f}, E_b {e_b:.7f}")
 

@@ -26,6 +26,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+import rest
+
 ROOT = Path(__file__).resolve().parents[2]
 FIX = ROOT / "fixtures" / "ros2"
 FAILURES = []
@@ -111,18 +113,15 @@ def read(path):
     return joints, poses
 
 
-def lap_error(joints, poses, start, end, b, radius):
+def lap_error(joints, poses, lap, b, radius):
+    start, end = lap["start_time_ns"], lap["end_time_ns"]
     window = [j for j in joints if start <= j[0] <= end]
     x = y = th = 0.0
     for (_, l0, r0), (_, l1, r1) in zip(window, window[1:]):
         dl, dr = (l1 - l0) * radius, (r1 - r0) * radius
         d, dth = (dl + dr) / 2, (dr - dl) / b
         x, y, th = x + d * math.cos(th + dth / 2), y + d * math.sin(th + dth / 2), th + dth
-    p0 = max((p for p in poses if p[0] <= start), key=lambda p: p[0])[1]
-    p1 = min((p for p in poses if p[0] >= end), key=lambda p: p[0])[1]
-    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
-    c, s = math.cos(p0[2]), math.sin(p0[2])
-    ax, ay, ath = c * dx + s * dy, -s * dx + c * dy, p1[2] - p0[2]
+    ax, ay, ath = rest.absolute(poses, lap)
     return ax - x, ay - y, math.atan2(math.sin(ath - th), math.cos(ath - th))
 
 
@@ -179,7 +178,7 @@ def main(binary):
             check(doctor.returncode == 0, f"{written.name}: pymcap-cli doctor: {doctor.stdout[-2000:]}")
         sums = {"cw": [0.0, 0], "ccw": [0.0, 0]}
         for lap in report["laps"]:
-            ex, ey, eth = lap_error(joints, poses, lap["start_time_ns"], lap["end_time_ns"], b, radius)
+            ex, ey, eth = lap_error(joints, poses, lap, b, radius)
             e = lap["error"]
             check(abs(ex - e["x_m"]) < 1e-6 and abs(ey - e["y_m"]) < 1e-6 and abs(eth - e["theta_rad"]) < 1e-6,
                   f"{name} lap {lap['index']}: here ({ex}, {ey}, {eth}), umbmark {e}")

@@ -29,6 +29,8 @@ from google.protobuf.json_format import MessageToDict
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+import rest
+
 LINE_STRIP, LINE_LOOP = LinePrimitive.LINE_STRIP, LinePrimitive.LINE_LOOP
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -143,7 +145,8 @@ def check_new_messages(source, written, report, closer):
                           f"{name}: calibration message")
             elif schema.name == "foxglove.PoseInFrame" and channel.topic not in NEW:
                 t = decoded.timestamp.seconds * 1_000_000_000 + decoded.timestamp.nanos
-                truth.append((t, (decoded.pose.position.x, decoded.pose.position.y)))
+                q = decoded.pose.orientation
+                truth.append((t, (decoded.pose.position.x, decoded.pose.position.y, yaw(q))))
     laps = [lap for lap in report["laps"] if lap["input"] == str(source)]
     for lap in laps:
         # The ellipse drawn at the lap's end is the report's, centred on the
@@ -171,7 +174,7 @@ def check_new_messages(source, written, report, closer):
         check(end in raw and end in corrected, f"{name}: no odometry at lap {lap['index']}'s end")
         if end not in raw:
             continue
-        gt = min((s for s in truth if s[0] >= end), key=lambda s: s[0])[1]
+        gt = rest.rest_pose(truth, end, lap["rest_after_ns"])[:2]
         d_raw = math.dist(raw[end], gt)
         d_corrected = math.dist(corrected[end], gt)
         e, a = lap["error"], lap["error_after"]
@@ -188,8 +191,9 @@ def check_new_messages(source, written, report, closer):
 
 def main(binary):
     f = ROOT / "fixtures"
-    for name in ("umbmark-clean.mcap", "umbmark-short.mcap", "independent/independent-chunked.mcap",
-                 "independent/independent-unindexed.mcap"):
+    for name in ("umbmark-clean.mcap", "umbmark-short.mcap", "umbmark-between-samples.mcap",
+                 "independent/independent-chunked.mcap", "independent/independent-unindexed.mcap",
+                 "independent/independent-between-samples.mcap"):
         check_output(binary, [f / name])
     # Slip scatters these laps by more than the systematic error of some of
     # them (as in the paper's own runs): the distances must match the report,
