@@ -1309,6 +1309,24 @@ mod tests {
     }
 
     #[test]
+    fn a_small_turn_after_the_last_turn_is_part_of_the_lap() {
+        // The last corner over- or under-shot and corrected on the spot,
+        // either way, before the rest.
+        for correction in [4.0, -6.0] {
+            let mut moves = vec![Rest(1.0)];
+            moves.extend(square(-1.0, 0.0));
+            let rest = moves.pop();
+            moves.push(Turn(correction));
+            moves.extend(rest);
+            let (laps, skipped) = run(&moves);
+            assert!(skipped.is_empty(), "{correction}: {skipped:?}");
+            assert_eq!(laps.len(), 1);
+            let last = laps[0].turns_rad[3].to_degrees();
+            assert!((last - (-90.0 + correction)).abs() < 0.1, "{last}");
+        }
+    }
+
+    #[test]
     fn a_lap_is_held_until_the_rest_after_it_is_known() {
         let moves = program(vec![square(1.0, 0.0)]);
         let all = samples(&moves);
