@@ -242,6 +242,8 @@ pub struct InputResult {
     pub stats: SampleStats,
     /// How the encoder stream was cleaned.
     pub clean_options: CleanOptions,
+    /// How its laps were found.
+    pub lap_options: LapOptions,
     /// What cleaning the encoder stream dropped or flagged.
     pub clean: CleanStats,
     /// Ground-truth samples dropped for repeating another's time.
@@ -538,6 +540,7 @@ pub fn process_input(input: &Input, options: &CalibrateOptions) -> Result<InputR
         selection,
         stats,
         clean_options,
+        lap_options: options.laps,
         clean,
         truth_duplicates,
         laps,
@@ -977,6 +980,12 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         }
     }
 
+    let settle_s = |lap: &MeasuredLap| {
+        results
+            .iter()
+            .find(|r| r.input.path == lap.source)
+            .map_or(LapOptions::default().settle_s, |r| r.lap_options.settle_s)
+    };
     for (i, lap) in laps.iter().enumerate() {
         let settled = lap.window.settled;
         let sides: Vec<&str> = [
@@ -991,7 +1000,7 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
                 "lap {} ({}): the counts did not stand still for {} s {} (a wheel dithering at rest, or the recording starting or ending in motion); the boundary is where the stillness began",
                 i + 1,
                 lap.source.display(),
-                LapOptions::default().settle_s,
+                settle_s(lap),
                 sides.join(" and ")
             ));
         }
