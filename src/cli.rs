@@ -260,8 +260,8 @@ pub struct CorrectArgs {
 /// `umbmark info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// MCAP files.
-    #[arg(required = true, value_name = "FILE")]
+    /// MCAP files, rosbag2 folders, or folders to search for them.
+    #[arg(required = true, value_name = "INPUT")]
     pub files: Vec<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]

@@ -122,12 +122,33 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
     let mut outcome = Outcome::Success;
     let mut out = std::io::stdout().lock();
     let mut json = Vec::new();
+    // Folders are searched as `calibrate` searches them; a path that gives
+    // no recording keeps its entry, with the error.
+    let mut recordings: Vec<(
+        PathBuf,
+        std::result::Result<read::RecordingSummary, read::ReadError>,
+    )> = Vec::new();
     for path in &args.files {
-        let summary = match read::summarize(path) {
+        match read::find_recordings(std::slice::from_ref(path)) {
+            Ok(found) => recordings.extend(found.into_iter().map(|p| {
+                let summary = read::summarize(&p);
+                (p, summary)
+            })),
+            Err(error) => recordings.push((path.clone(), Err(error))),
+        }
+    }
+    for (path, summary) in recordings {
+        let summary = match summary {
             Ok(summary) => summary,
             Err(error) => {
                 eprintln!("error: {error}");
                 outcome = Outcome::Failure;
+                if args.json {
+                    json.push(serde_json::json!({
+                        "path": path,
+                        "error": error.to_string(),
+                    }));
+                }
                 continue;
             }
         };
@@ -147,10 +168,19 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
             select.ground_truth_topic.as_deref(),
         );
         if args.json {
+            let topic = |choice: &std::result::Result<read::SelectedChannel, read::ReadError>| {
+                choice.as_ref().ok().map(|c| c.topic.clone())
+            };
+            let reason = |choice: &std::result::Result<read::SelectedChannel, read::ReadError>| {
+                choice.as_ref().err().map(|e| e.to_string())
+            };
             json.push(serde_json::json!({
+                "path": path,
                 "summary": summary,
-                "encoders": encoders.as_ref().map(|c| c.topic.clone()).map_err(|e| e.to_string()),
-                "ground_truth": truth.as_ref().map(|c| c.topic.clone()).map_err(|e| e.to_string()),
+                "encoders": topic(&encoders),
+                "encoders_reason": reason(&encoders),
+                "ground_truth": topic(&truth),
+                "ground_truth_reason": reason(&truth),
             }));
             continue;
         }

@@ -195,6 +195,45 @@ fn info_shows_channels_metadata_and_the_channels_used() {
     }
 }
 
+/// `umbmark info` takes folders as `calibrate` does, gives plain JSON fields,
+/// and keeps an entry, with the error, for a path it cannot read.
+#[test]
+fn info_searches_folders_and_keeps_an_entry_for_what_it_cannot_read() {
+    let folder = common::fixture("real/optiodom/231220200029");
+    let missing = common::root().join("no-such-recording.mcap");
+    let output = umbmark(&[
+        "info",
+        "--json",
+        folder.to_str().unwrap(),
+        missing.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+    let info: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let entries = info.as_array().unwrap();
+    assert_eq!(entries.len(), 7, "six runs and the missing file");
+    for entry in &entries[..6] {
+        assert_eq!(entry["encoders"], "/wheels");
+        assert_eq!(entry["ground_truth"], "/mocap");
+        assert!(entry["encoders_reason"].is_null());
+    }
+    assert!(
+        entries[0]["path"]
+            .as_str()
+            .unwrap()
+            .ends_with("run-01.mcap")
+    );
+    assert_eq!(entries[6]["path"], missing.to_str().unwrap());
+    assert!(
+        entries[6]["error"]
+            .as_str()
+            .unwrap()
+            .contains("no-such-recording.mcap"),
+        "{}",
+        entries[6]
+    );
+    assert!(text(&output.stderr).contains("no-such-recording.mcap"));
+}
+
 /// `umbmark info` reads every layout another MCAP writer produces, and
 /// `calibrate` refuses each of them (no encoder channel) with exit 1.
 #[test]

@@ -7,8 +7,11 @@ use std::io::{self, Write};
 
 use crate::read::{ReadError, RecordingSummary, SelectedChannel};
 
+/// A time in seconds, exactly as the integer nanoseconds give it.
 fn time(ns: Option<u64>) -> String {
-    ns.map_or("-".to_string(), |ns| format!("{:.9} s", ns as f64 * 1e-9))
+    ns.map_or("-".to_string(), |ns| {
+        format!("{}.{:09} s", ns / 1_000_000_000, ns % 1_000_000_000)
+    })
 }
 
 /// Writes the summary of one recording.
@@ -100,4 +103,20 @@ pub fn write_text(
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time;
+
+    #[test]
+    fn times_are_printed_exactly_from_their_nanoseconds() {
+        // As a float of seconds this is 1778234353.382746935.
+        assert_eq!(
+            time(Some(1_778_234_353_382_747_000)),
+            "1778234353.382747000 s"
+        );
+        assert_eq!(time(Some(5)), "0.000000005 s");
+        assert_eq!(time(None), "-");
+    }
 }
