@@ -316,11 +316,13 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
         report.correction
     };
     let select = SelectOptions::from(&args.topics);
-    let mut all_inputs = args.inputs.clone();
+    // Inputs are planned as `calibrate` plans them: folders searched for
+    // recordings, a rosbag2 folder one recording.
+    let inputs = read::find_recordings(&args.inputs)?;
+    let mut all_inputs = inputs.clone();
     all_inputs.push(args.calibration.clone());
-    let stems = batch::run_names(&args.inputs);
-    let results: Vec<Result<(PathBuf, read::Damage)>> = args
-        .inputs
+    let stems = batch::run_names(&inputs);
+    let results: Vec<Result<(PathBuf, read::Damage)>> = inputs
         .par_iter()
         .zip(&stems)
         .map(|(input, stem)| {

@@ -354,3 +354,62 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
         );
     }
 }
+
+/// `correct` plans its inputs as `calibrate` does: a folder is searched for
+/// recordings, each written to its own folder.
+#[test]
+fn correct_takes_folders_as_calibrate_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path();
+    let set = common::fixture("real/optiodom/230620202042");
+    let calibrated = umbmark(&[
+        "calibrate",
+        set.to_str().unwrap(),
+        "--group",
+        "set",
+        "--report-only",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        calibrated.status.code(),
+        Some(0),
+        "{}",
+        common::text(&calibrated.stderr)
+    );
+    let output = umbmark(&[
+        "correct",
+        "--calibration",
+        out.join("set/report.json").to_str().unwrap(),
+        set.to_str().unwrap(),
+        "--out",
+        out.join("corrected").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        common::text(&output.stderr)
+    );
+    for run in 1..=6 {
+        let copy = out.join(format!("corrected/run-{run:02}/run-{run:02}.umbmark.mcap"));
+        assert!(copy.is_file(), "{}", copy.display());
+        assert!(topics(&copy)["/umbmark/odometry/corrected"] > 1000);
+    }
+    let empty = out.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let output = umbmark(&[
+        "correct",
+        "--calibration",
+        out.join("set/report.json").to_str().unwrap(),
+        empty.to_str().unwrap(),
+        "--out",
+        out.join("none").to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(
+        common::text(&output.stderr).contains("empty"),
+        "{}",
+        common::text(&output.stderr)
+    );
+}
