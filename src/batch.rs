@@ -105,6 +105,9 @@ pub struct RunResult {
     pub row: RunRow,
     /// The human summary for stdout (empty when the run failed).
     pub text: String,
+    /// What the user should know, for stderr: the warnings, and why a run
+    /// that lost something did.
+    pub diagnostics: Vec<String>,
 }
 
 /// Plans the runs of a batch: the recordings found among `paths` (see
@@ -255,6 +258,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             report: None,
         },
         text: String::new(),
+        diagnostics: Vec::new(),
     };
     let calibration = match pipeline::calibrate(&run.inputs, &options.calibrate) {
         Ok(calibration) => calibration,
@@ -307,6 +311,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             report: Some(report_path),
         },
         text: String::from_utf8(text).expect("the summary is UTF-8"),
+        diagnostics: report::diagnostics(&calibration),
     }
 }
 

@@ -223,6 +223,11 @@ fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
             ),
             _ => stdout.write_all(result.text.as_bytes())?,
         }
+        if !quiet {
+            for line in &result.diagnostics {
+                eprintln!("warning: {}: {line}", result.row.name);
+            }
+        }
     }
     if umbmark::interrupt::requested() {
         anyhow::bail!("interrupted: no summary written");

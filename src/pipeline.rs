@@ -96,7 +96,9 @@ fn skipped_note(skipped: usize, first: &Option<String>, notes: &[String]) -> Str
     let mut parts = Vec::new();
     if let Some(first) = first {
         parts.push(format!(
-            "{skipped} stretches of motion are not laps, the first: {first}"
+            "{skipped} {} of motion {} not laps, the first: {first}",
+            if skipped == 1 { "stretch" } else { "stretches" },
+            if skipped == 1 { "is" } else { "are" }
         ));
     }
     parts.extend(notes.iter().cloned());
@@ -1046,8 +1048,9 @@ pub fn combine(results: Vec<InputResult>) -> Result<Calibration> {
         }
         if errors.len() < 5 {
             warnings.push(format!(
-                "only {} {direction} laps (UMBmark asks for 5 in each direction)",
-                errors.len()
+                "only {} {direction} lap{} (UMBmark asks for 5 in each direction)",
+                errors.len(),
+                if errors.len() == 1 { "" } else { "s" }
             ));
         }
     }

@@ -397,12 +397,19 @@ fn a_stretch_that_is_not_a_lap_gives_exit_3_and_is_listed() {
     assert_eq!(skipped.len(), 1);
     let reason = skipped[0]["reason"].as_str().unwrap();
     assert!(reason.contains("before the lap is complete"), "{reason}");
+    // Exit 3 says why on stderr.
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("1 stretch of motion skipped") && stderr.contains(reason),
+        "{stderr}"
+    );
+    assert!(!text(&output.stdout).contains("warning"));
     assert!(skipped[0]["input"].as_str().unwrap().ends_with("cut.mcap"));
     let warnings = report["warnings"].as_array().unwrap();
     assert!(
         warnings
             .iter()
-            .any(|w| w.as_str().unwrap().contains("only 1 ccw laps")),
+            .any(|w| w.as_str().unwrap().contains("only 1 ccw lap (")),
         "{warnings:?}"
     );
 }

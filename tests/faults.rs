@@ -66,6 +66,20 @@ fn run_and_check(input: &Path, out: &Path) -> (i32, String) {
             input.display()
         );
     }
+    // Whatever was lost is said on stderr; stdout holds results only.
+    if code == 3 {
+        assert!(
+            stderr.contains("warning: "),
+            "{}: exit 3 without a reason: {stderr}",
+            input.display()
+        );
+    }
+    let stdout = text(&output.stdout);
+    assert!(
+        !stdout.contains("warning"),
+        "{}: a warning on stdout: {stdout}",
+        input.display()
+    );
     assert_eq!(
         std::fs::read(input).unwrap(),
         before,

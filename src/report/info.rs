@@ -14,6 +14,10 @@ fn time(ns: Option<u64>) -> String {
     })
 }
 
+fn messages(count: u64) -> String {
+    format!("{count} message{}", if count == 1 { "" } else { "s" })
+}
+
 /// Writes the summary of one recording.
 pub fn write_text(
     summary: &RecordingSummary,
@@ -41,7 +45,7 @@ pub fn write_text(
             files.join(", ")
         )?;
         for (topic, type_name, count) in &bag.topics {
-            writeln!(out, "    {topic} ({type_name}): {count} messages")?;
+            writeln!(out, "    {topic} ({type_name}): {}", messages(*count))?;
         }
     }
     writeln!(
@@ -72,8 +76,13 @@ pub fn write_text(
             .map_or(String::new(), |hz| format!(", {hz:.2} Hz"));
         writeln!(
             out,
-            "    {:>3} {}  {}  {}  {} messages{}",
-            c.id, c.topic, schema, c.message_encoding, c.message_count, rate
+            "    {:>3} {}  {}  {}  {}{}",
+            c.id,
+            c.topic,
+            schema,
+            c.message_encoding,
+            messages(c.message_count),
+            rate
         )?;
     }
     writeln!(out, "  metadata: {}", summary.metadata.len())?;

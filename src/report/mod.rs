@@ -113,8 +113,21 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
             fit.laps
         )?;
     }
-    for warning in &calibration.warnings {
-        writeln!(out, "  warning: {warning}")?;
-    }
     Ok(())
+}
+
+/// What a run's user should know beyond its figures, one line each (for
+/// stderr): the stretches that are not laps, and the warnings.
+pub fn diagnostics(calibration: &Calibration) -> Vec<String> {
+    let mut lines = Vec::new();
+    if let Some(first) = calibration.skipped.first() {
+        let n = calibration.skipped.len();
+        lines.push(format!(
+            "{n} {} of motion skipped as not laps (listed in report.md), the first: {}",
+            if n == 1 { "stretch" } else { "stretches" },
+            first.stretch.reason
+        ));
+    }
+    lines.extend(calibration.warnings.iter().cloned());
+    lines
 }
