@@ -7,8 +7,12 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use umbmark::{
-    batch::BatchOptions, config::Thresholds, export::ExportOptions, pipeline::CalibrateOptions,
-    read::SelectOptions, simulate::SimConfig,
+    batch::BatchOptions,
+    check::{THRESHOLDS, Thresholds},
+    export::ExportOptions,
+    pipeline::CalibrateOptions,
+    read::SelectOptions,
+    simulate::SimConfig,
 };
 
 /// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
@@ -147,61 +151,56 @@ pub struct CheckArgs {
     /// Write JUnit XML here: one test case per run and threshold.
     #[arg(long, value_name = "FILE")]
     pub junit: Option<PathBuf>,
-    /// Largest E_max,syst before correction, m.
-    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
-    pub max_e_max_syst_m: Option<f64>,
-    /// Largest E_max,syst after correction, m.
-    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
-    pub max_e_max_syst_after_m: Option<f64>,
-    /// Largest E_max,syst after correction by leave-one-out, m.
-    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
-    pub max_e_max_syst_after_loo_m: Option<f64>,
-    /// Largest |E_d - 1|.
-    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
-    pub max_ed_deviation: Option<f64>,
-    /// Largest |E_b - 1|.
-    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
-    pub max_eb_deviation: Option<f64>,
-    /// Fewest laps in each direction.
-    #[arg(long, value_name = "N")]
-    pub min_laps_per_direction: Option<u32>,
-    /// Largest E_max,syst after the exact calibration by leave-one-out, m
-    /// (a run without an exact calibration fails it).
-    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
-    pub max_exact_e_max_syst_after_loo_m: Option<f64>,
-    /// Largest |E_s - 1| of the exact calibration.
-    #[arg(long, value_name = "X", value_parser = non_negative_f64)]
-    pub max_es_deviation: Option<f64>,
-    /// Largest fitted wheel noise k_r or k_l, m.
-    #[arg(long, value_name = "M", value_parser = non_negative_f64)]
-    pub max_wheel_noise_m: Option<f64>,
-    /// Smallest share (0 to 1) of laps inside their predicted 95% ellipse.
-    #[arg(long, value_name = "SHARE", value_parser = share)]
-    pub min_share_inside_95: Option<f64>,
+    /// The thresholds, one flag per entry of `check::THRESHOLDS`.
+    #[command(flatten)]
+    pub thresholds: ThresholdFlags,
 }
 
-impl From<&CheckArgs> for Thresholds {
-    fn from(args: &CheckArgs) -> Self {
-        Self {
-            max_e_max_syst_m: args.max_e_max_syst_m,
-            max_e_max_syst_after_m: args.max_e_max_syst_after_m,
-            max_e_max_syst_after_loo_m: args.max_e_max_syst_after_loo_m,
-            max_ed_deviation: args.max_ed_deviation,
-            max_eb_deviation: args.max_eb_deviation,
-            min_laps_per_direction: args.min_laps_per_direction,
-            max_exact_e_max_syst_after_loo_m: args.max_exact_e_max_syst_after_loo_m,
-            max_es_deviation: args.max_es_deviation,
-            max_wheel_noise_m: args.max_wheel_noise_m,
-            min_share_inside_95: args.min_share_inside_95,
+/// The flags of [`THRESHOLDS`]: `--` and each key with dashes.
+#[derive(Debug, Clone, Default)]
+pub struct ThresholdFlags(pub Thresholds);
+
+impl clap::FromArgMatches for ThresholdFlags {
+    fn from_arg_matches(matches: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut thresholds = Thresholds::default();
+        for t in &THRESHOLDS {
+            if let Some(limit) = matches.get_one::<f64>(t.key) {
+                thresholds.set(t.key, *limit).map_err(|reason| {
+                    clap::Error::raw(clap::error::ErrorKind::ValueValidation, reason)
+                })?;
+            }
         }
+        Ok(Self(thresholds))
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(matches)?;
+        Ok(())
     }
 }
 
-fn share(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(value) if (0.0..=1.0).contains(&value) => Ok(value),
-        Ok(value) => Err(format!("{value} is not from 0 to 1")),
-        Err(e) => Err(e.to_string()),
+impl clap::Args for ThresholdFlags {
+    fn augment_args(command: clap::Command) -> clap::Command {
+        THRESHOLDS.iter().fold(command, |command, t| {
+            let help = format!("A run fails when {}", t.fails_when.replace("\\|", "|"));
+            command.arg(
+                clap::Arg::new(t.key)
+                    .long(t.flag())
+                    .value_name(t.unit)
+                    .help(help)
+                    .value_parser(move |text: &str| -> Result<f64, String> {
+                        let limit: f64 = text
+                            .parse()
+                            .map_err(|_| format!("{text:?} is not a number"))?;
+                        t.validate(limit)?;
+                        Ok(limit)
+                    }),
+            )
+        })
+    }
+
+    fn augment_args_for_update(command: clap::Command) -> clap::Command {
+        Self::augment_args(command)
     }
 }
 
@@ -470,13 +469,19 @@ mod tests {
         let Command::Check(args) = cli.command else {
             panic!("not check")
         };
-        let t = Thresholds::from(&args);
-        assert_eq!(t.max_e_max_syst_m, Some(0.3));
-        assert_eq!(t.min_laps_per_direction, Some(5));
+        let t = &args.thresholds.0;
+        assert_eq!(t.limit("max_e_max_syst_m"), Some(0.3));
+        assert_eq!(t.limit("min_laps_per_direction"), Some(5.0));
         assert_eq!(args.run.group.as_deref(), Some("all"));
-        assert!(
-            Cli::try_parse_from(["umbmark", "check", "x", "--max-ed-deviation", "-1"]).is_err()
-        );
+        for bad in [
+            ["--max-ed-deviation", "-1"],
+            ["--min-share-inside-95", "95"],
+            ["--min-laps-per-direction", "2.5"],
+        ] {
+            let mut argv = vec!["umbmark", "check", "x"];
+            argv.extend(bad);
+            assert!(Cli::try_parse_from(&argv).is_err(), "{bad:?}");
+        }
     }
 
     #[test]

@@ -14,7 +14,7 @@ use cli::{CalibrateArgs, CheckArgs, Cli, Command, CorrectArgs, InfoArgs, RunArgs
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use umbmark::{
     batch::{self, BatchOptions},
-    config::Thresholds,
+    check::Thresholds,
     export::{self, ExportOptions},
     read::{self, Role, SelectOptions},
     report::json::Report,
@@ -265,7 +265,7 @@ fn check(args: &CheckArgs, quiet: bool) -> Result<Outcome> {
         }
         None => Thresholds::default(),
     };
-    let thresholds = from_file.overridden_by(Thresholds::from(args));
+    let thresholds = from_file.overridden_by(args.thresholds.0.clone());
     if thresholds.is_empty() {
         log::warn!(
             "no thresholds given (flags or the [check] table of --config): only calibration failures fail the check"
@@ -284,9 +284,7 @@ fn check(args: &CheckArgs, quiet: bool) -> Result<Outcome> {
     if let Some(path) = &args.junit {
         write::write_file(path, umbmark::report::junit::render(&verdicts).as_bytes())?;
     }
-    let exceeded = verdicts
-        .iter()
-        .any(|v| !v.passed && v.threshold != "calibrate");
+    let exceeded = verdicts.iter().any(|v| !v.passed && v.threshold.is_some());
     let unprocessed = results
         .iter()
         .any(|r| r.row.status == batch::Status::Failed);

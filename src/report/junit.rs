@@ -11,20 +11,21 @@ use crate::check::Verdict;
 pub fn render(verdicts: &[Verdict]) -> String {
     let mut suite = TestSuite::new("umbmark check");
     for verdict in verdicts {
+        // A run that could not be calibrated is one error case.
+        let name = verdict.threshold.unwrap_or("calibrate");
         let status = if verdict.passed {
             TestCaseStatus::success()
         } else {
-            let kind = if verdict.threshold == "calibrate" {
-                NonSuccessKind::Error
-            } else {
-                NonSuccessKind::Failure
+            let kind = match verdict.threshold {
+                None => NonSuccessKind::Error,
+                Some(_) => NonSuccessKind::Failure,
             };
             let mut status = TestCaseStatus::non_success(kind);
             status.set_message(verdict.message.as_str());
-            status.set_type(verdict.threshold);
+            status.set_type(name);
             status
         };
-        let mut case = TestCase::new(verdict.threshold, status);
+        let mut case = TestCase::new(name, status);
         case.set_classname(verdict.run.as_str());
         case.set_system_out(verdict.message.as_str());
         suite.add_test_case(case);
@@ -42,7 +43,7 @@ mod tests {
     fn failures_carry_the_message() {
         let verdict = |passed| Verdict {
             run: "r1".into(),
-            threshold: "max_e_max_syst_m",
+            threshold: Some("max_e_max_syst_m"),
             limit: 0.1,
             value: Some(0.2),
             passed,
