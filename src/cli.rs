@@ -12,7 +12,7 @@ use umbmark::{
     export::ExportOptions,
     pipeline::CalibrateOptions,
     read::SelectOptions,
-    simulate::SimConfig,
+    simulate::{PARAMETERS, ParameterKind, SimConfig},
 };
 
 /// Calibrate the odometry of differential-drive robots (UMBmark) from MCAP recordings.
@@ -279,136 +279,102 @@ pub struct SimulateArgs {
     /// TOML file with any of the simulator's parameters (same names as the flags, with _).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Laps to drive, e.g. `5cw,5ccw` or `5cw+bumps,5ccw+bumps`.
-    #[arg(long)]
-    pub laps: Option<String>,
-    /// True E_d = D_R / D_L.
-    #[arg(long)]
-    pub e_d: Option<f64>,
-    /// True E_b = b_actual / b_nominal.
-    #[arg(long)]
-    pub e_b: Option<f64>,
-    /// True E_s = mean diameter / nominal diameter.
-    #[arg(long)]
-    pub e_s: Option<f64>,
-    /// Nominal wheelbase, m.
-    #[arg(long)]
-    pub wheelbase_m: Option<f64>,
-    /// Nominal wheel diameter, m.
-    #[arg(long)]
-    pub wheel_diameter_m: Option<f64>,
-    /// Encoder counts per wheel revolution.
-    #[arg(long)]
-    pub ticks_per_rev: Option<f64>,
-    /// Side of the square, m.
-    #[arg(long)]
-    pub square_side_m: Option<f64>,
-    /// Counter width in bits (counts wrap).
-    #[arg(long)]
-    pub counter_bits: Option<u32>,
-    /// Encoder count at the start.
-    #[arg(long, allow_negative_numbers = true)]
-    pub initial_ticks: Option<i64>,
-    /// Cruise speed on the legs, m/s.
-    #[arg(long)]
-    pub speed_mps: Option<f64>,
-    /// Turn rate at the corners, deg/s.
-    #[arg(long)]
-    pub turn_rate_dps: Option<f64>,
-    /// Wheel acceleration, m/s^2.
-    #[arg(long)]
-    pub accel_mps2: Option<f64>,
-    /// Encoder rate, Hz.
-    #[arg(long)]
-    pub encoder_hz: Option<f64>,
-    /// Ground-truth rate, Hz.
-    #[arg(long)]
-    pub ground_truth_hz: Option<f64>,
-    /// Ground-truth position noise (standard deviation), m.
-    #[arg(long)]
-    pub ground_truth_noise_m: Option<f64>,
-    /// Ground-truth heading noise (standard deviation), rad.
-    #[arg(long)]
-    pub ground_truth_noise_rad: Option<f64>,
-    /// Relative slip of each wheel per leg (standard deviation).
-    #[arg(long)]
-    pub slip_per_leg: Option<f64>,
-    /// Relative slip of each wheel per turn (standard deviation).
-    #[arg(long)]
-    pub slip_per_turn: Option<f64>,
-    /// Random noise k_r of the right wheel: its travel's variance grows by
-    /// k_r |ds| (a random walk), m.
-    #[arg(long)]
-    pub wheel_noise_right_m: Option<f64>,
-    /// Random noise k_l of the left wheel, m.
-    #[arg(long)]
-    pub wheel_noise_left_m: Option<f64>,
-    /// Ground progress lost at each bump, m.
-    #[arg(long)]
-    pub bump_loss_m: Option<f64>,
-    /// Pause before and after each corner turn, s.
-    #[arg(long)]
-    pub corner_pause_s: Option<f64>,
-    /// Rest after each lap, s.
-    #[arg(long)]
-    pub lap_pause_s: Option<f64>,
-    /// Set each lap off this share of an encoder period after a sample
-    /// (0 to 1), so motion starts and stops between samples.
-    #[arg(long, value_name = "SHARE")]
-    pub motion_phase: Option<f64>,
-    /// Carry the robot back to the start between laps.
-    #[arg(long)]
-    pub carry_back: bool,
-    /// Random seed.
-    #[arg(long)]
-    pub seed: Option<u64>,
+    /// The simulator's parameters, one flag per entry of
+    /// `simulate::PARAMETERS`.
+    #[command(flatten)]
+    pub parameters: SimFlags,
 }
 
-impl SimulateArgs {
+/// The flags of the simulator's parameters ([`PARAMETERS`]) that were
+/// given, as TOML values by key.
+#[derive(Debug, Clone, Default)]
+pub struct SimFlags(pub Vec<(&'static str, toml::Value)>);
+
+impl SimFlags {
     /// Applies the flags given on top of `config`.
-    pub fn apply(&self, config: &mut SimConfig) {
-        macro_rules! set {
-            ($($field:ident),*) => {$(
-                if let Some(value) = &self.$field {
-                    config.$field = value.clone();
-                }
-            )*};
+    pub fn apply(&self, config: &mut SimConfig) -> Result<(), String> {
+        let mut table = toml::Table::try_from(&*config).map_err(|e| e.to_string())?;
+        for (key, value) in &self.0 {
+            table.insert((*key).to_string(), value.clone());
         }
-        set!(
-            laps,
-            e_d,
-            e_b,
-            e_s,
-            wheelbase_m,
-            wheel_diameter_m,
-            ticks_per_rev,
-            square_side_m,
-            initial_ticks,
-            speed_mps,
-            turn_rate_dps,
-            accel_mps2,
-            encoder_hz,
-            ground_truth_hz,
-            ground_truth_noise_m,
-            ground_truth_noise_rad,
-            slip_per_leg,
-            slip_per_turn,
-            wheel_noise_right_m,
-            wheel_noise_left_m,
-            bump_loss_m,
-            corner_pause_s,
-            lap_pause_s,
-            seed
-        );
-        if self.counter_bits.is_some() {
-            config.counter_bits = self.counter_bits;
+        *config = table
+            .try_into()
+            .map_err(|e: toml::de::Error| e.to_string())?;
+        Ok(())
+    }
+}
+
+/// A flag's text as the TOML value of a parameter of `kind`.
+fn parameter_value(kind: ParameterKind, text: &str) -> Result<toml::Value, String> {
+    let number = |text: &str| {
+        text.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("{text:?} is not a number"))
+    };
+    Ok(match kind {
+        ParameterKind::Number => toml::Value::Float(number(text)?),
+        ParameterKind::Integer => toml::Value::Integer(
+            text.parse()
+                .map_err(|_| format!("{text:?} is not a whole number"))?,
+        ),
+        ParameterKind::Text | ParameterKind::Switch => toml::Value::String(text.to_string()),
+        ParameterKind::Pose => {
+            let parts: Vec<f64> = text.split(',').map(number).collect::<Result<_, _>>()?;
+            if parts.len() != 3 {
+                return Err(format!("{text:?} is not x,y,heading"));
+            }
+            toml::Value::Array(parts.into_iter().map(toml::Value::Float).collect())
         }
-        if self.motion_phase.is_some() {
-            config.motion_phase = self.motion_phase;
+    })
+}
+
+impl clap::FromArgMatches for SimFlags {
+    fn from_arg_matches(matches: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut given = Vec::new();
+        for p in PARAMETERS {
+            let value = match p.kind {
+                ParameterKind::Switch => matches
+                    .get_flag(p.key)
+                    .then_some(toml::Value::Boolean(true)),
+                _ => matches.get_one::<toml::Value>(p.key).cloned(),
+            };
+            if let Some(value) = value {
+                given.push((p.key, value));
+            }
         }
-        if self.carry_back {
-            config.carry_back = true;
-        }
+        Ok(Self(given))
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(matches)?;
+        Ok(())
+    }
+}
+
+impl clap::Args for SimFlags {
+    fn augment_args(command: clap::Command) -> clap::Command {
+        PARAMETERS.iter().fold(command, |command, p| {
+            let arg = clap::Arg::new(p.key)
+                .long(p.key.replace('_', "-"))
+                .help(p.help.trim());
+            let kind = p.kind;
+            command.arg(match kind {
+                ParameterKind::Switch => arg.action(clap::ArgAction::SetTrue),
+                _ => arg
+                    .value_name(match kind {
+                        ParameterKind::Text => "TEXT",
+                        ParameterKind::Pose => "X,Y,HEADING",
+                        ParameterKind::Integer => "N",
+                        _ => "X",
+                    })
+                    .allow_negative_numbers(true)
+                    .value_parser(move |text: &str| parameter_value(kind, text)),
+            })
+        })
+    }
+
+    fn augment_args_for_update(command: clap::Command) -> clap::Command {
+        Self::augment_args(command)
     }
 }
 
@@ -540,6 +506,12 @@ mod tests {
             "--carry-back",
             "--initial-ticks",
             "-5",
+            "--start-pose",
+            "1.5,-2,0.3",
+            "--counter-bits",
+            "16",
+            "--motion-phase",
+            "0.5",
         ])
         .unwrap();
         let Command::Simulate(args) = cli.command else {
@@ -549,12 +521,27 @@ mod tests {
             e_b: 1.01,
             ..SimConfig::default()
         };
-        args.apply(&mut config);
+        args.parameters.apply(&mut config).unwrap();
         assert_eq!(
             (config.e_d, config.e_b, config.laps.as_str()),
             (1.001, 1.01, "cw")
         );
         assert!(config.carry_back);
         assert_eq!(config.initial_ticks, -5);
+        assert_eq!(config.start_pose, [1.5, -2.0, 0.3]);
+        assert_eq!(config.counter_bits, Some(16));
+        assert_eq!(config.motion_phase, Some(0.5));
+        // Every parameter has its flag.
+        let help = Cli::try_parse_from(["umbmark", "simulate", "--help"])
+            .unwrap_err()
+            .to_string();
+        for p in PARAMETERS {
+            assert!(
+                help.contains(&format!("--{}", p.key.replace('_', "-"))),
+                "{}",
+                p.key
+            );
+        }
+        assert!(Cli::try_parse_from(["umbmark", "simulate", "-o", "x", "--e-d", "one"]).is_err());
     }
 }

@@ -103,7 +103,9 @@ fn simulate(args: &SimulateArgs) -> Result<Outcome> {
         }
         None => simulate::SimConfig::default(),
     };
-    args.apply(&mut config);
+    args.parameters
+        .apply(&mut config)
+        .map_err(anyhow::Error::msg)?;
     let simulation = simulate::simulate(&config).map_err(anyhow::Error::msg)?;
     write::write_simulation(&simulation, &args.out)?;
     let truth = serde_json::json!({

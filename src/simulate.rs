@@ -69,113 +69,152 @@ pub fn parse_laps(program: &str) -> Result<Vec<LapSpec>, String> {
     Ok(laps)
 }
 
-/// Everything the simulator needs. Every field has a default, so a TOML file
-/// may set any subset.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SimConfig {
+/// Defines the simulator's parameters once: [`SimConfig`] (its fields,
+/// documented, and their defaults) and [`PARAMETERS`], from which the
+/// command line makes a flag for each.
+macro_rules! sim_parameters {
+    ($( $(#[doc = $doc:literal])+ $name:ident : $ty:ty = $default:expr, )*) => {
+        /// Everything the simulator needs. Every field has a default, so a
+        /// TOML file may set any subset.
+        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+        #[serde(default, deny_unknown_fields)]
+        pub struct SimConfig {
+            $( $(#[doc = $doc])+ pub $name: $ty, )*
+        }
+
+        impl Default for SimConfig {
+            fn default() -> Self {
+                Self { $( $name: $default, )* }
+            }
+        }
+
+        /// Every parameter of [`SimConfig`]: its key (the TOML key, and
+        /// the flag with dashes), what it is, and how it is written.
+        pub const PARAMETERS: &[Parameter] = &[
+            $( Parameter {
+                key: stringify!($name),
+                help: concat!($($doc),+),
+                kind: <$ty as HasKind>::KIND,
+            }, )*
+        ];
+    };
+}
+
+/// How a simulator parameter is written on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParameterKind {
+    /// A number.
+    Number,
+    /// A whole number.
+    Integer,
+    /// Text.
+    Text,
+    /// A switch: present means true.
+    Switch,
+    /// A pose: `x,y,heading` (m, m, rad).
+    Pose,
+}
+
+/// One parameter of the simulator.
+#[derive(Debug, Clone, Copy)]
+pub struct Parameter {
+    /// The TOML key; the flag is `--` and the key with dashes.
+    pub key: &'static str,
+    /// What it is (the field's documentation).
+    pub help: &'static str,
+    /// How it is written.
+    pub kind: ParameterKind,
+}
+
+trait HasKind {
+    const KIND: ParameterKind;
+}
+
+macro_rules! kinds {
+    ($($ty:ty => $kind:ident),* $(,)?) => {
+        $(impl HasKind for $ty {
+            const KIND: ParameterKind = ParameterKind::$kind;
+        })*
+    };
+}
+
+kinds!(
+    f64 => Number,
+    Option<f64> => Number,
+    i64 => Integer,
+    u64 => Integer,
+    Option<u32> => Integer,
+    String => Text,
+    bool => Switch,
+    [f64; 3] => Pose,
+);
+
+sim_parameters! {
     /// Nominal wheelbase b, m.
-    pub wheelbase_m: f64,
+    wheelbase_m: f64 = 0.34,
     /// Nominal wheel diameter D, m.
-    pub wheel_diameter_m: f64,
+    wheel_diameter_m: f64 = 0.15,
     /// Encoder counts per wheel revolution.
-    pub ticks_per_rev: f64,
+    ticks_per_rev: f64 = 8192.0,
     /// Side L of the square, m.
-    pub square_side_m: f64,
+    square_side_m: f64 = 4.0,
     /// Width of the encoder counters in bits; counts wrap modulo `2^bits`.
-    pub counter_bits: Option<u32>,
+    counter_bits: Option<u32> = None,
     /// Count of both encoders at the start.
-    pub initial_ticks: i64,
+    initial_ticks: i64 = 0,
     /// True `E_d = D_R / D_L`.
-    pub e_d: f64,
+    e_d: f64 = 1.0,
     /// True `E_b = b_actual / b_nominal`.
-    pub e_b: f64,
+    e_b: f64 = 1.0,
     /// True scale error `E_s = (D_R + D_L) / 2 / D_nominal`.
-    pub e_s: f64,
+    e_s: f64 = 1.0,
     /// The laps, e.g. `5cw,5ccw` or `cw,ccw+bumps`.
-    pub laps: String,
+    laps: String = "5cw,5ccw".to_string(),
     /// Cruise speed on the legs, m/s.
-    pub speed_mps: f64,
+    speed_mps: f64 = 0.5,
     /// Cruise turn rate at the corners, deg/s.
-    pub turn_rate_dps: f64,
+    turn_rate_dps: f64 = 60.0,
     /// Acceleration of each wheel, m/s^2.
-    pub accel_mps2: f64,
+    accel_mps2: f64 = 0.5,
     /// Encoder sample rate, Hz.
-    pub encoder_hz: f64,
+    encoder_hz: f64 = 100.0,
     /// Ground-truth sample rate, Hz.
-    pub ground_truth_hz: f64,
+    ground_truth_hz: f64 = 30.0,
     /// Standard deviation of the ground truth's position noise, m.
-    pub ground_truth_noise_m: f64,
+    ground_truth_noise_m: f64 = 0.0,
     /// Standard deviation of the ground truth's heading noise, rad.
-    pub ground_truth_noise_rad: f64,
+    ground_truth_noise_rad: f64 = 0.0,
     /// Relative standard deviation of each wheel's true travel per leg (slip).
-    pub slip_per_leg: f64,
+    slip_per_leg: f64 = 0.0,
     /// Relative standard deviation of each wheel's true travel per turn (slip).
-    pub slip_per_turn: f64,
+    slip_per_turn: f64 = 0.0,
     /// Random wheel noise `k_r` of the per-wheel model: the variance of the
     /// right wheel's true travel about what its encoder counts grows by
     /// `k_r |ds|` (a random walk along the travel), m.
-    pub wheel_noise_right_m: f64,
+    wheel_noise_right_m: f64 = 0.0,
     /// Random wheel noise `k_l` of the left wheel, m.
-    pub wheel_noise_left_m: f64,
+    wheel_noise_left_m: f64 = 0.0,
     /// Ground progress lost by the wheel at each bump, m.
-    pub bump_loss_m: f64,
+    bump_loss_m: f64 = 0.002,
     /// Pause at each corner, before and after the turn, s.
-    pub corner_pause_s: f64,
+    corner_pause_s: f64 = 0.0,
     /// Rest after each lap (and after carrying), s.
-    pub lap_pause_s: f64,
+    lap_pause_s: f64 = 2.0,
     /// Where in an encoder period each lap sets off, as a share of the
     /// period (0 to 1): motion then starts between two samples (and, as the
     /// motion's length is not a whole number of periods, stops between
     /// two). Unset: each lap sets off when the rest before it ends.
-    pub motion_phase: Option<f64>,
+    motion_phase: Option<f64> = None,
     /// Carry the robot back to the start pose between laps (encoders stand still).
-    pub carry_back: bool,
+    carry_back: bool = false,
     /// How long carrying takes, s.
-    pub carry_s: f64,
+    carry_s: f64 = 5.0,
     /// Start pose in the world frame: x (m), y (m), heading (rad).
-    pub start_pose: [f64; 3],
+    start_pose: [f64; 3] = [0.0, 0.0, 0.0],
     /// Time of the first sample, ns since the Unix epoch.
-    pub start_time_ns: i64,
+    start_time_ns: i64 = 1_767_225_600_000_000_000, // 2026-01-01T00:00:00Z
     /// Seed of the random numbers.
-    pub seed: u64,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        Self {
-            wheelbase_m: 0.34,
-            wheel_diameter_m: 0.15,
-            ticks_per_rev: 8192.0,
-            square_side_m: 4.0,
-            counter_bits: None,
-            initial_ticks: 0,
-            e_d: 1.0,
-            e_b: 1.0,
-            e_s: 1.0,
-            laps: "5cw,5ccw".to_string(),
-            speed_mps: 0.5,
-            turn_rate_dps: 60.0,
-            accel_mps2: 0.5,
-            encoder_hz: 100.0,
-            ground_truth_hz: 30.0,
-            ground_truth_noise_m: 0.0,
-            ground_truth_noise_rad: 0.0,
-            slip_per_leg: 0.0,
-            slip_per_turn: 0.0,
-            wheel_noise_right_m: 0.0,
-            wheel_noise_left_m: 0.0,
-            bump_loss_m: 0.002,
-            corner_pause_s: 0.0,
-            lap_pause_s: 2.0,
-            motion_phase: None,
-            carry_back: false,
-            carry_s: 5.0,
-            start_pose: [0.0, 0.0, 0.0],
-            start_time_ns: 1_767_225_600_000_000_000, // 2026-01-01T00:00:00Z
-            seed: 1,
-        }
-    }
+    seed: u64 = 1,
 }
 
 /// The true parameters of a simulated robot.
