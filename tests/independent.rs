@@ -8,7 +8,6 @@
 mod common;
 
 use approx::assert_abs_diff_eq;
-use umbmark::umbmark::Direction;
 
 #[test]
 fn laps_and_figures_agree_with_the_independent_computation() {
@@ -19,59 +18,9 @@ fn laps_and_figures_agree_with_the_independent_computation() {
         "independent-unindexed",
         "independent-between-samples",
     ] {
-        let expected: serde_json::Value = serde_json::from_slice(
-            &std::fs::read(dir.join(format!("{name}.expected.json"))).unwrap(),
-        )
-        .unwrap();
+        let expected = common::json(&dir.join(format!("{name}.expected.json")));
         let calibration = common::calibrate(&dir.join(format!("{name}.mcap")));
-        assert!(
-            calibration.skipped.is_empty(),
-            "{name}: {:?}",
-            calibration.skipped
-        );
-        let laps = expected["laps"].as_array().unwrap();
-        assert_eq!(calibration.laps.len(), laps.len(), "{name}");
-        for (lap, want) in calibration.laps.iter().zip(laps) {
-            let direction = match want["direction"].as_str().unwrap() {
-                "cw" => Direction::Cw,
-                _ => Direction::Ccw,
-            };
-            assert_eq!(lap.window.direction, direction, "{name}");
-            assert_eq!(
-                lap.window.start_time_ns,
-                want["start_time_ns"].as_i64().unwrap(),
-                "{name}"
-            );
-            assert_eq!(
-                lap.window.end_time_ns,
-                want["end_time_ns"].as_i64().unwrap(),
-                "{name}"
-            );
-            let e = &want["error"];
-            assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-9);
-            assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-9);
-            assert_abs_diff_eq!(
-                lap.error.theta_rad,
-                e["theta_rad"].as_f64().unwrap(),
-                epsilon = 1e-9
-            );
-            checked += 1;
-        }
-        let u = &expected["umbmark"];
-        let f = &calibration.figures;
-        assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(
-            f.alpha_deg,
-            u["alpha_deg"].as_f64().unwrap(),
-            epsilon = 1e-9
-        );
-        assert_abs_diff_eq!(f.beta_deg, u["beta_deg"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(
-            f.e_max_syst_m,
-            u["e_max_syst_m"].as_f64().unwrap(),
-            epsilon = 1e-9
-        );
+        checked += common::assert_agrees(&calibration, &expected, name);
     }
     assert_eq!(checked, 20);
 }

@@ -10,10 +10,7 @@ mod common;
 use std::path::PathBuf;
 
 use approx::assert_abs_diff_eq;
-use umbmark::{
-    pipeline::{self, CalibrateOptions, Input},
-    umbmark::Direction,
-};
+use umbmark::pipeline::{self, CalibrateOptions, Input};
 
 fn runs(set: &str) -> Vec<PathBuf> {
     let dir = common::fixture("real/optiodom").join(set);
@@ -27,68 +24,21 @@ fn runs(set: &str) -> Vec<PathBuf> {
 }
 
 fn check_set(set: &str) {
-    let expected: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(
-            common::fixture("real/optiodom")
-                .join(set)
-                .join("expected.json"),
-        )
-        .unwrap(),
-    )
-    .unwrap();
+    let expected = common::json(
+        &common::fixture("real/optiodom")
+            .join(set)
+            .join("expected.json"),
+    );
     let inputs: Vec<Input> = runs(set)
         .into_iter()
         .map(|path| Input { path, bumps: false })
         .collect();
     assert_eq!(inputs.len(), 6, "{set}");
     let calibration = pipeline::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
-    assert!(
-        calibration.skipped.is_empty(),
-        "{set}: {:?}",
-        calibration.skipped
-    );
-    let want = expected["laps"].as_array().unwrap();
-    assert_eq!(calibration.laps.len(), want.len(), "{set}: one lap per run");
-    for (i, (lap, want)) in calibration.laps.iter().zip(want).enumerate() {
-        assert_eq!(
-            lap.source, inputs[i].path,
-            "{set}: lap {i} comes from run {i}"
-        );
-        let direction = match want["direction"].as_str().unwrap() {
-            "cw" => Direction::Cw,
-            _ => Direction::Ccw,
-        };
-        assert_eq!(lap.window.direction, direction, "{set} run {}", i + 1);
-        assert_eq!(
-            lap.window.start_time_ns,
-            want["start_time_ns"].as_i64().unwrap(),
-            "{set} run {}: start",
-            i + 1
-        );
-        assert_eq!(
-            lap.window.end_time_ns,
-            want["end_time_ns"].as_i64().unwrap(),
-            "{set} run {}: end",
-            i + 1
-        );
-        let e = &want["error"];
-        assert_abs_diff_eq!(lap.error.x_m, e["x_m"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(lap.error.y_m, e["y_m"].as_f64().unwrap(), epsilon = 1e-9);
-        assert_abs_diff_eq!(
-            lap.error.theta_rad,
-            e["theta_rad"].as_f64().unwrap(),
-            epsilon = 1e-9
-        );
+    assert_eq!(common::assert_agrees(&calibration, &expected, set), 6);
+    for (lap, input) in calibration.laps.iter().zip(&inputs) {
+        assert_eq!(lap.source, input.path, "{set}: one lap per run, in order");
     }
-    let u = &expected["umbmark"];
-    let f = &calibration.figures;
-    assert_abs_diff_eq!(f.e_d, u["e_d"].as_f64().unwrap(), epsilon = 1e-9);
-    assert_abs_diff_eq!(f.e_b, u["e_b"].as_f64().unwrap(), epsilon = 1e-9);
-    assert_abs_diff_eq!(
-        f.e_max_syst_m,
-        u["e_max_syst_m"].as_f64().unwrap(),
-        epsilon = 1e-9
-    );
 }
 
 #[test]

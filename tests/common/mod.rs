@@ -70,3 +70,66 @@ pub fn umbmark(args: &[&str]) -> Output {
 pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
+
+/// Reads a JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Holds a calibration to what an independent computation expects of it
+/// (the `expected.json` the fixture scripts write): no stretch skipped,
+/// every lap with its direction, boundaries and return error, and the
+/// UMBmark figures, each number within 1e-9. Returns the laps checked.
+pub fn assert_agrees(calibration: &Calibration, expected: &serde_json::Value, name: &str) -> usize {
+    let number = |v: &serde_json::Value| v.as_f64().unwrap();
+    let close = |got: f64, want: f64, what: &str| {
+        assert!(
+            (got - want).abs() <= 1e-9,
+            "{name}: {what} {got}, expected {want}"
+        );
+    };
+    assert!(
+        calibration.skipped.is_empty(),
+        "{name}: {:?}",
+        calibration.skipped
+    );
+    let laps = expected["laps"].as_array().unwrap();
+    assert_eq!(calibration.laps.len(), laps.len(), "{name}: laps");
+    for (i, (lap, want)) in calibration.laps.iter().zip(laps).enumerate() {
+        let what = |field: &str| format!("lap {} {field}", i + 1);
+        assert_eq!(
+            lap.window.direction.to_string(),
+            want["direction"].as_str().unwrap(),
+            "{name}: {}",
+            what("direction")
+        );
+        assert_eq!(
+            lap.window.start_time_ns,
+            want["start_time_ns"].as_i64().unwrap(),
+            "{name}: {}",
+            what("start")
+        );
+        assert_eq!(
+            lap.window.end_time_ns,
+            want["end_time_ns"].as_i64().unwrap(),
+            "{name}: {}",
+            what("end")
+        );
+        let e = &want["error"];
+        close(lap.error.x_m, number(&e["x_m"]), &what("eps_x"));
+        close(lap.error.y_m, number(&e["y_m"]), &what("eps_y"));
+        close(
+            lap.error.theta_rad,
+            number(&e["theta_rad"]),
+            &what("eps_theta"),
+        );
+    }
+    let (f, u) = (&calibration.figures, &expected["umbmark"]);
+    close(f.e_d, number(&u["e_d"]), "E_d");
+    close(f.e_b, number(&u["e_b"]), "E_b");
+    close(f.alpha_deg, number(&u["alpha_deg"]), "alpha");
+    close(f.beta_deg, number(&u["beta_deg"]), "beta");
+    close(f.e_max_syst_m, number(&u["e_max_syst_m"]), "E_max,syst");
+    laps.len()
+}
