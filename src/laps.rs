@@ -929,20 +929,7 @@ mod tests {
     }
 
     fn run(moves: &[Move]) -> (Vec<LapWindow>, Vec<Skipped>) {
-        let mut laps = Vec::new();
-        let mut skipped = Vec::new();
-        for found in find_laps(
-            params(),
-            Some(SIDE_M),
-            LapOptions::default(),
-            samples(moves),
-        ) {
-            match found {
-                Found::Lap(lap) => laps.push(lap),
-                Found::Skipped(s) => skipped.push(s),
-            }
-        }
-        (laps, skipped)
+        laps_of(&samples(moves))
     }
 
     fn program(parts: Vec<Vec<Move>>) -> Vec<Move> {
