@@ -12,8 +12,8 @@
 
 use nalgebra::Vector2;
 use umbmark::{
+    calibrate::{self, CalibrateOptions, Calibration, Input},
     odometry::position_block,
-    pipeline::{self, CalibrateOptions, Calibration, Input},
     simulate::{SimConfig, simulate},
     umbmark::{Direction, DirectionFigures},
     uncertainty::CHI2_2DOF_95,
@@ -44,7 +44,7 @@ fn main() {
         let simulation = simulate(&config).expect("valid config");
         let path = dir.path().join(format!("run-{seed}.mcap"));
         write::write_simulation(&simulation, &path).expect("written");
-        let calibration = pipeline::calibrate(
+        let calibration = calibrate::calibrate(
             &[Input { path, bumps: false }],
             &CalibrateOptions::default(),
         )
@@ -53,19 +53,25 @@ fn main() {
         fitted_sum.push(fit.noise.k_right_m + fit.noise.k_left_m);
         right_share.push(fit.noise.k_right_m / (fit.noise.k_right_m + fit.noise.k_left_m));
         for lap in &calibration.laps {
-            let spread = lap.spread.expect("bump-free laps have a spread");
+            let spread = lap
+                .noise
+                .and_then(|n| n.spread)
+                .expect("bump-free laps have a spread");
             in_sample.0 += usize::from(spread.inside_95);
             in_sample.1 += 1;
         }
         if let Some(before) = &previous {
             let noise = before.wheel_noise.as_ref().expect("a noise fit").noise;
             for lap in &calibration.laps {
-                let cg: &DirectionFigures = match lap.window.direction {
+                let cg: &DirectionFigures = match lap.measured.window.direction {
                     Direction::Cw => &before.figures.cw,
                     Direction::Ccw => &before.figures.ccw,
                 };
-                let r = Vector2::new(lap.error.x_m - cg.x_cg_m, lap.error.y_m - cg.y_cg_m);
-                let basis = lap.noise_basis.expect("a basis");
+                let r = Vector2::new(
+                    lap.measured.error.x_m - cg.x_cg_m,
+                    lap.measured.error.y_m - cg.y_cg_m,
+                );
+                let basis = lap.after.noise_basis;
                 let covariance =
                     position_block(&basis.covariance(noise)) * (1.0 + 1.0 / cg.runs as f64);
                 let inverse = covariance.try_inverse().expect("invertible");

@@ -9,8 +9,8 @@
 //! assumes 1).
 
 use umbmark::{
+    calibrate::{self, CalibrateOptions, Calibration, Input},
     odometry::OdometryParams,
-    pipeline::{self, CalibrateOptions, Calibration, Input},
     simulate::{SimConfig, simulate},
     write,
 };
@@ -44,7 +44,7 @@ fn config(noise: &str, e_s: f64, seed: u64) -> SimConfig {
 
 /// E_max,syst of `judged`'s laps dead-reckoned with `params`.
 fn e_max_syst(judged: &Calibration, params: OdometryParams) -> f64 {
-    pipeline::figures_with(judged, params)
+    calibrate::figures_with(judged, params)
         .expect("laps read back")
         .e_max_syst_m
 }
@@ -59,7 +59,7 @@ fn main() {
         let simulation = simulate(&config(noise, e_s, seed)).expect("valid config");
         let path = dir.path().join(format!("{seed}.mcap"));
         write::write_simulation(&simulation, &path).expect("written");
-        pipeline::calibrate(
+        calibrate::calibrate(
             &[Input { path, bumps: false }],
             &CalibrateOptions::default(),
         )
@@ -74,7 +74,7 @@ fn main() {
         let judged = run(2 * pair + 2);
         let exact = fitted.exact.as_ref().expect("an exact fit");
         let umbmark_m = e_max_syst(&judged, fitted.corrected_params());
-        let exact_m = e_max_syst(&judged, exact.fit.errors.odometry(&fitted.robot));
+        let exact_m = e_max_syst(&judged, exact.fit.errors.odometry(&fitted.run.robot));
         umbmark_sum += umbmark_m;
         exact_sum += exact_m;
         exact_better += usize::from(exact_m <= umbmark_m);

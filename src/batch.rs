@@ -17,8 +17,8 @@ use std::{
 use rayon::prelude::*;
 
 use crate::{
+    calibrate::{self, CalibrateOptions, Calibration, Input},
     export::{self, ExportOptions},
-    pipeline::{self, CalibrateOptions, Calibration, Input},
     read,
     report::{self, json::Report, plots},
     umbmark::Direction,
@@ -170,18 +170,14 @@ fn write_outputs(
     calibration: &Calibration,
     folder: &Path,
     options: &BatchOptions,
-) -> pipeline::Result<(PathBuf, Vec<PathBuf>)> {
+) -> write::OutputResult<(PathBuf, Vec<PathBuf>)> {
     let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
     let report = Report::new(calibration);
     let json = report.to_json();
     let mut markdown = Vec::new();
     report::markdown::render(&report, &run.name, &mut markdown).expect("writing to a Vec");
     // Each lap in its own start frame, so that all laps overlay one square.
-    let paths: Vec<_> = calibration
-        .laps
-        .iter()
-        .filter_map(|l| l.paths.as_ref())
-        .collect();
+    let paths: Vec<_> = calibration.laps.iter().map(|l| &l.after.paths).collect();
     let figures = [
         (
             "return-errors.svg",
@@ -199,8 +195,11 @@ fn write_outputs(
     for (name, svg) in figures {
         files.push((
             name,
-            svg.map_err(|reason| pipeline::PipelineError::Render { reason })?
-                .into_bytes(),
+            svg.map_err(|reason| write::OutputError::Render {
+                figure: name.to_string(),
+                reason,
+            })?
+            .into_bytes(),
         ));
     }
     for (name, _) in &files {
@@ -208,11 +207,11 @@ fn write_outputs(
     }
     let mut copies = Vec::new();
     if !options.report_only {
-        for input in &calibration.inputs {
-            let destination = export::output_path(folder, &input.input.path);
+        for recording in &calibration.run.recordings {
+            let destination = export::output_path(folder, &recording.input.path);
             copies.push(export::write_calibrated(
                 calibration,
-                input,
+                recording,
                 &destination,
                 &json,
                 &inputs,
@@ -224,14 +223,6 @@ fn write_outputs(
         write::write_file(&folder.join(name), bytes)?;
     }
     Ok((folder.join("report.json"), copies))
-}
-
-fn laps_in(calibration: &Calibration, direction: Direction) -> usize {
-    calibration
-        .laps
-        .iter()
-        .filter(|l| !l.bumps && l.window.direction == direction)
-        .count()
 }
 
 /// Calibrates one run and writes its outputs.
@@ -260,7 +251,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         text: String::new(),
         diagnostics: Vec::new(),
     };
-    let calibration = match pipeline::calibrate(&run.inputs, &options.calibrate) {
+    let calibration = match calibrate::calibrate(&run.inputs, &options.calibrate) {
         Ok(calibration) => calibration,
         Err(error) => return failed(error.to_string()),
     };
@@ -282,18 +273,18 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             inputs,
             status: if lost { Status::Partial } else { Status::Ok },
             note: lost.then(|| {
-                let skipped = calibration.skipped.len();
-                let mut notes = calibration.warnings.clone();
+                let skipped = calibration.run.skipped.len();
+                let mut notes = calibration.run.warnings.clone();
                 if skipped > 0 {
                     notes.insert(0, format!("{skipped} stretches skipped"));
                 }
                 notes.join("; ")
             }),
-            laps_cw: laps_in(&calibration, Direction::Cw),
-            laps_ccw: laps_in(&calibration, Direction::Ccw),
+            laps_cw: calibration.laps_in(Direction::Cw, false),
+            laps_ccw: calibration.laps_in(Direction::Ccw, false),
             e_max_syst_m: Some(calibration.figures.e_max_syst_m),
-            e_max_syst_after_m: Some(calibration.figures_after.e_max_syst_m),
-            e_max_syst_after_loo_m: calibration.figures_loo.map(|f| f.e_max_syst_m),
+            e_max_syst_after_m: Some(calibration.after.figures.e_max_syst_m),
+            e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
             e_d: Some(calibration.figures.e_d),
             e_b: Some(calibration.figures.e_b),
             exact_e_s: calibration.exact.as_ref().ok().map(|e| e.fit.errors.e_s),

@@ -8,9 +8,9 @@ use clap::{Args, Parser, Subcommand};
 
 use umbmark::{
     batch::BatchOptions,
+    calibrate::CalibrateOptions,
     check::{THRESHOLDS, Thresholds},
     export::ExportOptions,
-    pipeline::CalibrateOptions,
     read::SelectOptions,
     simulate::{PARAMETERS, ParameterKind, SimConfig},
 };

@@ -5,7 +5,7 @@
 //!
 //! In: a [`Calibration`] (or a correction from an earlier report) and the
 //! input recordings. Out: `<name>.umbmark.mcap` files. Sits beside
-//! `pipeline`: it drives `read` (records in), `odometry` (dead reckoning as
+//! `calibrate`: it drives `read` (records in), `odometry` (dead reckoning as
 //! the encoder messages stream past), `report` (renderings) and `write`
 //! (records out).
 
@@ -20,16 +20,16 @@ use nalgebra::Point2;
 use prost::Message;
 
 use crate::{
+    calibrate::{Calibration, Recording, lap_ellipses, lap_paths_over},
     clean::{CleanOptions, EncoderCleaner},
     config::RobotParams,
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    pipeline::{Calibration, InputResult, Result, lap_ellipses, lap_paths_over},
     read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     report::foxglove as render,
     samples::{EncoderSample, PoseSample, Sample},
     umbmark::Correction,
-    write::{self, McapCopy, NewSchema},
+    write::{self, McapCopy, NewSchema, OutputResult as Result},
 };
 
 /// Topic of the odometry with the nominal parameters.
@@ -371,7 +371,7 @@ fn log_time(time_ns: i64) -> u64 {
 /// Writes the calibrated copy of one recording of a calibration run.
 pub fn write_calibrated(
     calibration: &Calibration,
-    input: &InputResult,
+    input: &Recording,
     destination: &Path,
     report_json: &str,
     all_inputs: &[PathBuf],
@@ -381,18 +381,18 @@ pub fn write_calibrated(
         .laps
         .iter()
         .enumerate()
-        .filter(|(_, lap)| lap.source == input.input.path)
+        .filter(|(_, lap)| lap.measured.source == input.input.path)
         .collect();
     let frame_id = input
         .stats
         .ground_truth_frame
         .clone()
         .unwrap_or_else(|| "world".to_string());
-    let nominal = OdometryParams::nominal(&calibration.robot);
+    let nominal = OdometryParams::nominal(&calibration.run.robot);
     let corrected = calibration.corrected_params();
     let start = laps
         .first()
-        .map_or(Pose2::identity(), |(_, l)| l.start_in_world);
+        .map_or(Pose2::identity(), |(_, l)| l.measured.start_in_world);
     // A stream in order needs no reorder window: its samples are written
     // right after their messages, in log-time order.
     let in_order = input.clean.reordered
@@ -413,9 +413,11 @@ pub fn write_calibrated(
         [nominal, corrected],
         start,
         laps.iter()
-            .map(|(_, l)| (l.window.start_time_ns, l.start_in_world))
+            .map(|(_, l)| (l.measured.window.start_time_ns, l.measured.start_in_world))
             .collect(),
-        laps.iter().map(|(_, l)| l.window.end_time_ns).collect(),
+        laps.iter()
+            .map(|(_, l)| l.measured.window.end_time_ns)
+            .collect(),
         options,
     );
 
@@ -424,20 +426,27 @@ pub fn write_calibrated(
     for &(index, lap) in &laps {
         let frame_id = frame_id.clone();
         messages.push(Pending {
-            log_time_ns: log_time(lap.window.end_time_ns),
+            log_time_ns: log_time(lap.measured.window.end_time_ns),
             channel: 0,
             data: Box::new(move || {
-                let truth: Vec<Point2<f64>> = lap
+                let measured = &lap.measured;
+                let truth: Vec<Point2<f64>> = measured
                     .truth_path()?
                     .iter()
                     .map(|s| s.pose_in_world.translation.vector.into())
                     .collect();
-                let encoders = lap.encoders()?;
-                let [raw, corrected_path] = lap_paths_over([nominal, corrected], lap, &encoders);
+                let encoders = measured.encoders()?;
+                let [raw, corrected_path] =
+                    lap_paths_over([nominal, corrected], measured, &encoders);
                 let ellipses = match noise {
-                    Some(noise) => {
-                        lap_ellipses(corrected, lap, &encoders, noise, ELLIPSE_SPACING_M)
-                    }
+                    Some(noise) => lap_ellipses(
+                        corrected,
+                        measured,
+                        &encoders,
+                        noise,
+                        lap.noise.map(|n| n.ellipse_95),
+                        ELLIPSE_SPACING_M,
+                    ),
                     None => Vec::new(),
                 };
                 Ok(encode(&render::lap_entity(
@@ -451,7 +460,7 @@ pub fn write_calibrated(
         });
     }
     let lap_refs: Vec<_> = laps.iter().map(|(_, l)| *l).collect();
-    let last_end = lap_refs.last().map_or(0, |l| l.window.end_time_ns);
+    let last_end = lap_refs.last().map_or(0, |l| l.measured.window.end_time_ns);
     let centres = encode(&render::centres_entity(
         calibration,
         &lap_refs,
@@ -480,7 +489,7 @@ pub fn write_calibrated(
         destination,
         OdometrySource {
             encoders: &input.selection.encoders,
-            decode: calibration.robot.decode_options(),
+            decode: calibration.run.robot.decode_options(),
             frame_id,
             streams,
         },

@@ -9,7 +9,7 @@
 //!  \ (MCAP in)
 //! ```
 //!
-//! [`pipeline`] runs the stages over recordings; [`simulate`] makes
+//! [`calibrate`] runs the stages over recordings; [`simulate`] makes
 //! recordings with known truth.
 //!
 //! ```
@@ -24,6 +24,7 @@
 #![warn(missing_docs)]
 
 pub mod batch;
+pub mod calibrate;
 pub mod check;
 pub mod clean;
 pub mod config;
@@ -33,12 +34,10 @@ pub mod interrupt;
 pub mod laps;
 pub mod math;
 pub mod odometry;
-pub mod pipeline;
 pub mod read;
 pub mod report;
 pub mod samples;
 pub mod simulate;
-pub mod spill;
 pub mod umbmark;
 pub mod uncertainty;
 pub mod write;

@@ -8,6 +8,8 @@
 
 use std::fmt;
 
+use crate::math::{Pose2, heading_rad, wrap_angle_rad};
+
 /// The direction a lap was driven in.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
@@ -27,6 +29,79 @@ impl Direction {
             Direction::Cw => -1.0,
             Direction::Ccw => 1.0,
         }
+    }
+}
+
+impl Direction {
+    /// Both directions, cw first (the paper's order).
+    pub const BOTH: [Direction; 2] = [Direction::Cw, Direction::Ccw];
+}
+
+/// One value per direction: the paper's cw and ccw halves of every figure.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PerDirection<T> {
+    /// The clockwise half.
+    pub cw: T,
+    /// The counter-clockwise half.
+    pub ccw: T,
+}
+
+impl<T> PerDirection<T> {
+    /// The value of each direction made by `f`.
+    pub fn from_fn(mut f: impl FnMut(Direction) -> T) -> Self {
+        Self {
+            cw: f(Direction::Cw),
+            ccw: f(Direction::Ccw),
+        }
+    }
+
+    /// The value of `direction`.
+    pub fn get(&self, direction: Direction) -> &T {
+        match direction {
+            Direction::Cw => &self.cw,
+            Direction::Ccw => &self.ccw,
+        }
+    }
+
+    /// Each value turned into another by `f`.
+    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> PerDirection<U> {
+        PerDirection {
+            cw: f(self.cw),
+            ccw: f(self.ccw),
+        }
+    }
+
+    /// References to both values.
+    pub fn as_ref(&self) -> PerDirection<&T> {
+        PerDirection {
+            cw: &self.cw,
+            ccw: &self.ccw,
+        }
+    }
+
+    /// The directions with their values, cw first.
+    pub fn iter(&self) -> impl Iterator<Item = (Direction, &T)> {
+        [(Direction::Cw, &self.cw), (Direction::Ccw, &self.ccw)].into_iter()
+    }
+}
+
+impl<T> PerDirection<Vec<T>> {
+    /// `items` split by the direction `direction_of` gives each, in order.
+    pub fn split(
+        items: impl IntoIterator<Item = T>,
+        direction_of: impl Fn(&T) -> Direction,
+    ) -> Self {
+        let mut split = PerDirection {
+            cw: Vec::new(),
+            ccw: Vec::new(),
+        };
+        for item in items {
+            match direction_of(&item) {
+                Direction::Cw => split.cw.push(item),
+                Direction::Ccw => split.ccw.push(item),
+            }
+        }
+        split
     }
 }
 
@@ -180,6 +255,12 @@ pub struct Figures {
 }
 
 impl Figures {
+    /// The figures of the return errors of both directions (see
+    /// [`Figures::compute`]).
+    pub fn of(errors: &PerDirection<Vec<ReturnError>>, side_m: f64, wheelbase_m: f64) -> Self {
+        Self::compute(&errors.cw, &errors.ccw, side_m, wheelbase_m)
+    }
+
     /// Computes the figures from the return errors (x_cg, y_cg: SPIE eqs.
     /// 1-4; alpha, beta, R, E_d, E_b: T-RA 4.20-4.24 and Book 5.9-5.15).
     /// `side_m` is the side L of the square; `wheelbase_m` the *nominal* b.
@@ -295,6 +376,19 @@ impl Nonsystematic {
                 + spread(bump_ccw, systematic.ccw.theta_avg_rad),
             runs: bump_cw.len() + bump_ccw.len(),
         }
+    }
+}
+
+/// The return error `absolute - calculated` of a lap, in the lap-start frame.
+pub fn return_error(
+    absolute_in_lap: &Pose2,
+    calculated_in_lap: &Pose2,
+    calculated_turn_rad: f64,
+) -> ReturnError {
+    ReturnError {
+        x_m: absolute_in_lap.translation.x - calculated_in_lap.translation.x,
+        y_m: absolute_in_lap.translation.y - calculated_in_lap.translation.y,
+        theta_rad: wrap_angle_rad(heading_rad(absolute_in_lap) - calculated_turn_rad),
     }
 }
 

@@ -62,6 +62,31 @@ pub enum WriteError {
     },
 }
 
+/// What can stop the outputs of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// An input recording could not be read again for its copy.
+    #[error(transparent)]
+    Read(#[from] crate::read::ReadError),
+    /// A lap's samples could not be read back.
+    #[error(transparent)]
+    Calibrate(#[from] crate::calibrate::CalibrateError),
+    /// A figure could not be drawn.
+    #[error("cannot draw {figure}: {reason}")]
+    Render {
+        /// The figure.
+        figure: String,
+        /// What the plotting library said.
+        reason: String,
+    },
+}
+
+/// The result of writing a run's outputs.
+pub type OutputResult<T> = std::result::Result<T, OutputError>;
+
 /// `pub type Result` of the write stage.
 pub type Result<T> = std::result::Result<T, WriteError>;
 

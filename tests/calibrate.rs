@@ -11,11 +11,11 @@ use umbmark::{
     write,
 };
 
-fn directions(calibration: &umbmark::pipeline::Calibration) -> Vec<Direction> {
+fn directions(calibration: &umbmark::calibrate::Calibration) -> Vec<Direction> {
     calibration
         .laps
         .iter()
-        .map(|l| l.window.direction)
+        .map(|l| l.measured.window.direction)
         .collect()
 }
 
@@ -45,12 +45,12 @@ fn clean_fixture_matches_the_first_test_vector() {
 fn correction_shrinks_the_systematic_error_tenfold() {
     let calibration = common::calibrate(&common::fixture("umbmark-clean.mcap"));
     let before = calibration.figures.e_max_syst_m;
-    let after = calibration.figures_after.e_max_syst_m;
+    let after = calibration.after.figures.e_max_syst_m;
     assert!(after * 10.0 <= before, "before {before} m, after {after} m");
     assert!(
-        calibration.warnings.is_empty(),
+        calibration.run.warnings.is_empty(),
         "{:?}",
-        calibration.warnings
+        calibration.run.warnings
     );
     assert!(!calibration.lost_something());
 }
@@ -93,9 +93,9 @@ fn every_lap_is_found_with_its_direction_with_or_without_pauses() {
         let expected: Vec<Direction> = simulation.truth.laps.iter().map(|l| l.direction).collect();
         assert_eq!(directions(&calibration), expected, "{name}");
         assert!(
-            calibration.skipped.is_empty(),
+            calibration.run.skipped.is_empty(),
             "{name}: {:?}",
-            calibration.skipped
+            calibration.run.skipped
         );
     }
 }
@@ -125,9 +125,13 @@ fn results_do_not_depend_on_the_world_frame() {
     let calibration = common::calibrate(&moved_path);
     assert_eq!(calibration.laps.len(), reference.laps.len());
     for (a, b) in reference.laps.iter().zip(&calibration.laps) {
-        assert_abs_diff_eq!(a.error.x_m, b.error.x_m, epsilon = 1e-9);
-        assert_abs_diff_eq!(a.error.y_m, b.error.y_m, epsilon = 1e-9);
-        assert_abs_diff_eq!(a.error.theta_rad, b.error.theta_rad, epsilon = 1e-9);
+        assert_abs_diff_eq!(a.measured.error.x_m, b.measured.error.x_m, epsilon = 1e-9);
+        assert_abs_diff_eq!(a.measured.error.y_m, b.measured.error.y_m, epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            a.measured.error.theta_rad,
+            b.measured.error.theta_rad,
+            epsilon = 1e-9
+        );
     }
     assert_abs_diff_eq!(
         reference.figures.e_d,
@@ -156,7 +160,13 @@ fn return_errors_are_in_the_lap_start_frame() {
         };
         let (_, path) = common::simulated(dir.path(), &format!("h{heading}.mcap"), &config);
         let calibration = common::calibrate(&path);
-        headings.push(calibration.laps.iter().map(|l| l.error).collect::<Vec<_>>());
+        headings.push(
+            calibration
+                .laps
+                .iter()
+                .map(|l| l.measured.error)
+                .collect::<Vec<_>>(),
+        );
     }
     for other in &headings[1..] {
         for (a, b) in headings[0].iter().zip(other) {
@@ -183,21 +193,22 @@ fn a_missing_side_length_is_estimated_from_the_legs_and_said() {
     let path = dir.path().join("no-side.mcap");
     write::write_simulation(&simulation, &path).unwrap();
     let calibration = common::calibrate(&path);
-    assert!(calibration.square_side_estimated);
-    assert_abs_diff_eq!(calibration.square_side_m, 3.0, epsilon = 1e-3);
+    assert!(calibration.run.square_side_estimated);
+    assert_abs_diff_eq!(calibration.run.square_side_m, 3.0, epsilon = 1e-3);
     assert!(
         calibration
+            .run
             .warnings
             .iter()
             .any(|w| w.contains("square_side_m")),
         "{:?}",
-        calibration.warnings
+        calibration.run.warnings
     );
 }
 
 #[test]
 fn bump_runs_give_the_nonsystematic_figure_and_stay_out_of_the_systematic_one() {
-    use umbmark::pipeline::{CalibrateOptions, Input, calibrate};
+    use umbmark::calibrate::{CalibrateOptions, Input, calibrate};
     let inputs = [
         Input {
             path: common::fixture("umbmark-noisy.mcap"),
@@ -245,7 +256,11 @@ fn wrapping_counters_and_carrying_give_the_same_errors_as_plain_counters() {
     let (a, b) = (common::calibrate(&plain), common::calibrate(&wrapped));
     assert_eq!(a.laps.len(), 2);
     for (x, y) in a.laps.iter().zip(&b.laps) {
-        assert_abs_diff_eq!(x.error.x_m, y.error.x_m, epsilon = 1e-12);
-        assert_abs_diff_eq!(x.error.theta_rad, y.error.theta_rad, epsilon = 1e-12);
+        assert_abs_diff_eq!(x.measured.error.x_m, y.measured.error.x_m, epsilon = 1e-12);
+        assert_abs_diff_eq!(
+            x.measured.error.theta_rad,
+            y.measured.error.theta_rad,
+            epsilon = 1e-12
+        );
     }
 }

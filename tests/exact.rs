@@ -3,7 +3,7 @@
 
 mod common;
 
-use umbmark::{pipeline::figures_with, simulate::SimConfig};
+use umbmark::{calibrate::figures_with, simulate::SimConfig};
 
 /// Noise-free laps: E_d - 1, E_b - 1 and E_s - 1 each within 1% of the
 /// truth (UMBmark's small-angle formulas miss them by several percent and
@@ -68,7 +68,7 @@ fn out_of_sample_the_exact_calibration_is_no_worse_than_umbmark() {
         umbmark_m += figures_with(&judged, fitted.corrected_params())
             .unwrap()
             .e_max_syst_m;
-        exact_m += figures_with(&judged, exact.fit.errors.odometry(&fitted.robot))
+        exact_m += figures_with(&judged, exact.fit.errors.odometry(&fitted.run.robot))
             .unwrap()
             .e_max_syst_m;
     }

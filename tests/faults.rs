@@ -148,10 +148,11 @@ fn truncated_recordings_end_with_a_documented_code_and_keep_the_laps_before_the_
                 for (lap, whole) in laps.iter().zip(&full.laps) {
                     assert_eq!(
                         lap["start_time_ns"].as_i64(),
-                        Some(whole.window.start_time_ns)
+                        Some(whole.measured.window.start_time_ns)
                     );
                     assert!(
-                        (lap["error"]["x_m"].as_f64().unwrap() - whole.error.x_m).abs() < 1e-12
+                        (lap["error"]["x_m"].as_f64().unwrap() - whole.measured.error.x_m).abs()
+                            < 1e-12
                     );
                 }
                 with_laps += 1;
@@ -280,15 +281,18 @@ fn out_of_order_duplicate_and_glitched_samples_are_handled_and_counted() {
     );
     assert_eq!(a.laps.len(), b.laps.len());
     for (x, y) in a.laps.iter().zip(&b.laps) {
-        assert_eq!(x.window.start_time_ns, y.window.start_time_ns);
-        assert!((x.error.x_m - y.error.x_m).abs() < 1e-12);
+        assert_eq!(
+            x.measured.window.start_time_ns,
+            y.measured.window.start_time_ns
+        );
+        assert!((x.measured.error.x_m - y.measured.error.x_m).abs() < 1e-12);
     }
-    let clean = &b.inputs[0].clean;
+    let clean = &b.run.recordings[0].clean;
     assert!(
         clean.reordered > 0 && clean.duplicates > 0 && clean.glitches == 1,
         "{clean:?}"
     );
-    let warnings = b.warnings.join("\n");
+    let warnings = b.run.warnings.join("\n");
     assert!(
         warnings.contains("put in order")
             && warnings.contains("duplicates")

@@ -3,7 +3,7 @@
 
 mod common;
 
-use umbmark::pipeline::{self, CalibrateOptions, Input};
+use umbmark::calibrate::{self, CalibrateOptions, Input};
 
 #[test]
 fn fuzz_regressions_and_seeds_do_not_panic() {
@@ -27,7 +27,7 @@ fn fuzz_regressions_and_seeds_do_not_panic() {
                 bumps: false,
             };
             let result = std::panic::catch_unwind(|| {
-                pipeline::calibrate(&[input], &CalibrateOptions::default())
+                calibrate::calibrate(&[input], &CalibrateOptions::default())
             });
             assert!(result.is_ok(), "{} panicked", path.display());
             replayed += 1;

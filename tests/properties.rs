@@ -9,10 +9,10 @@ use proptest::prelude::*;
 use umbmark::{
     clean::{CleanOptions, EncoderCleaner},
     math::{heading_rad, pose2},
-    pipeline::return_error,
     samples::EncoderSample,
     simulate::SimConfig,
     umbmark::Correction,
+    umbmark::return_error,
 };
 
 proptest! {

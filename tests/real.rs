@@ -10,7 +10,7 @@ mod common;
 use std::path::PathBuf;
 
 use approx::assert_abs_diff_eq;
-use umbmark::pipeline::{self, CalibrateOptions, Input};
+use umbmark::calibrate::{self, CalibrateOptions, Input};
 
 fn runs(set: &str) -> Vec<PathBuf> {
     let dir = common::fixture("real/optiodom").join(set);
@@ -34,10 +34,13 @@ fn check_set(set: &str) {
         .map(|path| Input { path, bumps: false })
         .collect();
     assert_eq!(inputs.len(), 6, "{set}");
-    let calibration = pipeline::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
+    let calibration = calibrate::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
     assert_eq!(common::assert_agrees(&calibration, &expected, set), 6);
     for (lap, input) in calibration.laps.iter().zip(&inputs) {
-        assert_eq!(lap.source, input.path, "{set}: one lap per run, in order");
+        assert_eq!(
+            lap.measured.source, input.path,
+            "{set}: one lap per run, in order"
+        );
     }
 }
 
@@ -55,11 +58,11 @@ fn every_run_of_the_set_with_heading_corrections_is_one_lap_and_agrees() {
         .into_iter()
         .map(|path| Input { path, bumps: false })
         .collect();
-    let calibration = pipeline::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
+    let calibration = calibrate::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
     let corrections: Vec<f64> = calibration
         .laps
         .iter()
-        .map(|l| l.window.heading_correction_rad.to_degrees())
+        .map(|l| l.measured.window.heading_correction_rad.to_degrees())
         .collect();
     assert!(
         corrections[1..4].iter().all(|d| (-8.0..-3.0).contains(d)),
@@ -76,7 +79,7 @@ fn the_plain_set_gives_the_original_authors_e_d() {
         .into_iter()
         .map(|path| Input { path, bumps: false })
         .collect();
-    let f = pipeline::calibrate(&inputs, &CalibrateOptions::default())
+    let f = calibrate::calibrate(&inputs, &CalibrateOptions::default())
         .unwrap()
         .figures;
     assert_abs_diff_eq!(f.e_d, 0.998895, epsilon = 5e-7);

@@ -70,9 +70,9 @@ fn check_recording(
 ) {
     let calibration = common::calibrate(path);
     assert!(
-        calibration.skipped.is_empty(),
+        calibration.run.skipped.is_empty(),
         "{name}: {:?}",
-        calibration.skipped
+        calibration.run.skipped
     );
     assert_eq!(
         calibration.laps.len(),
@@ -87,7 +87,11 @@ fn check_recording(
         .enumerate()
     {
         let want = expected_error(&simulation.encoders, motion, config);
-        let got = [lap.error.x_m, lap.error.y_m, lap.error.theta_rad];
+        let got = [
+            lap.measured.error.x_m,
+            lap.measured.error.y_m,
+            lap.measured.error.theta_rad,
+        ];
         for (g, w) in got.iter().zip(want) {
             assert!(
                 (g - w).abs() < 1e-9,
@@ -96,7 +100,7 @@ fn check_recording(
             );
         }
         assert!(
-            lap.window.settled.start && lap.window.settled.end,
+            lap.measured.window.settled.start && lap.measured.window.settled.end,
             "{name} lap {}",
             i + 1
         );

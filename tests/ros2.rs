@@ -8,7 +8,7 @@ mod common;
 use approx::assert_abs_diff_eq;
 use common::{text, umbmark};
 use umbmark::{
-    pipeline::{self, CalibrateOptions, Input},
+    calibrate::{self, CalibrateOptions, Input},
     read,
 };
 
@@ -34,16 +34,34 @@ fn every_ground_truth_kind_gives_the_protobuf_calibration() {
             path: common::fixture(bag),
             bumps: false,
         };
-        let calibration =
-            pipeline::calibrate(&[input], &ros2_options()).unwrap_or_else(|e| panic!("{bag}: {e}"));
-        assert_eq!(calibration.warnings, reference.warnings, "{bag}");
+        let calibration = calibrate::calibrate(&[input], &ros2_options())
+            .unwrap_or_else(|e| panic!("{bag}: {e}"));
+        assert_eq!(calibration.run.warnings, reference.run.warnings, "{bag}");
         assert_eq!(calibration.laps.len(), reference.laps.len(), "{bag}");
         for (lap, want) in calibration.laps.iter().zip(&reference.laps) {
-            assert_eq!(lap.window.direction, want.window.direction);
-            assert_eq!(lap.window.start_time_ns, want.window.start_time_ns, "{bag}");
-            assert_abs_diff_eq!(lap.error.x_m, want.error.x_m, epsilon = 1e-6);
-            assert_abs_diff_eq!(lap.error.y_m, want.error.y_m, epsilon = 1e-6);
-            assert_abs_diff_eq!(lap.error.theta_rad, want.error.theta_rad, epsilon = 1e-6);
+            assert_eq!(
+                lap.measured.window.direction,
+                want.measured.window.direction
+            );
+            assert_eq!(
+                lap.measured.window.start_time_ns, want.measured.window.start_time_ns,
+                "{bag}"
+            );
+            assert_abs_diff_eq!(
+                lap.measured.error.x_m,
+                want.measured.error.x_m,
+                epsilon = 1e-6
+            );
+            assert_abs_diff_eq!(
+                lap.measured.error.y_m,
+                want.measured.error.y_m,
+                epsilon = 1e-6
+            );
+            assert_abs_diff_eq!(
+                lap.measured.error.theta_rad,
+                want.measured.error.theta_rad,
+                epsilon = 1e-6
+            );
         }
         assert_abs_diff_eq!(
             calibration.figures.e_d,
@@ -219,18 +237,18 @@ fn tf_frames_come_from_the_robot_file() {
         robot_file: Some(robot),
         ..CalibrateOptions::default()
     };
-    let marker = pipeline::calibrate(std::slice::from_ref(&input), &options).unwrap();
-    let base_link = pipeline::calibrate(&[input], &ros2_options()).unwrap();
+    let marker = calibrate::calibrate(std::slice::from_ref(&input), &options).unwrap();
+    let base_link = calibrate::calibrate(&[input], &ros2_options()).unwrap();
     assert_eq!(marker.laps.len(), base_link.laps.len());
-    let dx = (marker.laps[0].error.x_m - base_link.laps[0].error.x_m).abs();
+    let dx = (marker.laps[0].measured.error.x_m - base_link.laps[0].measured.error.x_m).abs();
     assert!(
         dx > 1e-4,
         "the marker's return error differs from base_link's: {dx}"
     );
     // Orientation errors are the same: both are fixed to the robot.
     assert_abs_diff_eq!(
-        marker.laps[0].error.theta_rad,
-        base_link.laps[0].error.theta_rad,
+        marker.laps[0].measured.error.theta_rad,
+        base_link.laps[0].measured.error.theta_rad,
         epsilon = 1e-9
     );
 }

@@ -33,8 +33,11 @@ fn return_positions_fall_inside_their_95_percent_ellipses() {
         assert_eq!(fit.laps, 10);
         fitted.push(fit.noise);
         for lap in &calibration.laps {
-            let spread = lap.spread.expect("bump-free laps have a spread");
-            let ellipse = lap.ellipse_95.expect("an ellipse");
+            let spread = lap
+                .noise
+                .and_then(|n| n.spread)
+                .expect("bump-free laps have a spread");
+            let ellipse = lap.noise.map(|n| n.ellipse_95).expect("an ellipse");
             assert!(ellipse.semi_major_m >= ellipse.semi_minor_m && ellipse.semi_minor_m > 0.0);
             inside += usize::from(spread.inside_95);
             laps += 1;

@@ -276,8 +276,8 @@ fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
 #[test]
 fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
     use umbmark::{
+        calibrate::{self, CalibrateOptions, Input},
         math::{Pose2, pose2},
-        pipeline::{self, CalibrateOptions, Input},
         samples::Sample,
         simulate::SimConfig,
     };
@@ -293,7 +293,7 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
         ..SimConfig::default()
     };
     let (_, path) = common::simulated(dir.path(), "run.mcap", &config);
-    let calibration = pipeline::calibrate(
+    let calibration = calibrate::calibrate(
         &[Input {
             path: path.clone(),
             bumps: false,
@@ -334,20 +334,21 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
     assert_eq!(calibration.laps.len(), 2);
     for lap in &calibration.laps {
         let at = |t: i64| raw.iter().find(|(time, _)| *time == t).map(|(_, p)| *p);
-        let start = at(lap.window.start_time_ns).expect("a pose at the lap's start");
+        let start = at(lap.measured.window.start_time_ns).expect("a pose at the lap's start");
         assert!(
-            (start.translation.vector - lap.start_in_world.translation.vector).norm() < 1e-9,
+            (start.translation.vector - lap.measured.start_in_world.translation.vector).norm()
+                < 1e-9,
             "{start} {}",
-            lap.start_in_world
+            lap.measured.start_in_world
         );
-        let absolute = lap.absolute_in_lap;
+        let absolute = lap.measured.absolute_in_lap;
         let calculated = pose2(
-            absolute.translation.x - lap.error.x_m,
-            absolute.translation.y - lap.error.y_m,
-            absolute.rotation.angle() - lap.error.theta_rad,
+            absolute.translation.x - lap.measured.error.x_m,
+            absolute.translation.y - lap.measured.error.y_m,
+            absolute.rotation.angle() - lap.measured.error.theta_rad,
         );
-        let end = at(lap.window.end_time_ns).expect("a pose at the lap's end");
-        let want = lap.start_in_world * calculated;
+        let end = at(lap.measured.window.end_time_ns).expect("a pose at the lap's end");
+        let want = lap.measured.start_in_world * calculated;
         assert!(
             (end.translation.vector - want.translation.vector).norm() < 1e-9,
             "{end} {want}"

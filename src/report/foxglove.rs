@@ -14,7 +14,7 @@ use foxglove::messages::{
 use nalgebra::Point2;
 
 use crate::{
-    pipeline::{Calibration, MeasuredLap},
+    calibrate::{Calibration, Lap, lap_sets},
     proto,
     report::json::error_kind_label,
     umbmark::Direction,
@@ -136,7 +136,7 @@ fn ellipse_line(centre: Point2<f64>, ellipse: &Ellipse, thickness: f64) -> LineP
 /// corrected path (world frame, the last one at its end).
 pub fn lap_entity(
     index: usize,
-    lap: &MeasuredLap,
+    lap: &Lap,
     [truth, raw_path, corrected_path]: [&[Point2<f64>]; 3],
     ellipses: &[(Point2<f64>, Ellipse)],
     frame_id: &str,
@@ -150,11 +150,10 @@ pub fn lap_entity(
     lines.extend(ellipses.iter().enumerate().map(|(i, (centre, ellipse))| {
         ellipse_line(*centre, ellipse, if i == last { 0.012 } else { 0.005 })
     }));
+    let after_mm = lap.after.error.x_m.hypot(lap.after.error.y_m) * 1e3;
+    let lap = &lap.measured;
     let start: Point2<f64> = lap.start_in_world.translation.vector.into();
     let error_mm = lap.error.x_m.hypot(lap.error.y_m) * 1e3;
-    let after_mm = lap
-        .error_after
-        .map_or(f64::NAN, |e| e.x_m.hypot(e.y_m) * 1e3);
     SceneUpdate {
         deletions: Vec::new(),
         entities: vec![SceneEntity {
@@ -193,7 +192,7 @@ pub fn lap_entity(
 /// start, labelled with the figures.
 pub fn centres_entity(
     calibration: &Calibration,
-    laps: &[&MeasuredLap],
+    laps: &[&Lap],
     frame_id: &str,
     time_ns: i64,
 ) -> SceneUpdate {
@@ -204,14 +203,12 @@ pub fn centres_entity(
         id: "centres-of-gravity".to_string(),
         ..Default::default()
     };
+    let firsts = lap_sets(laps, false).map(|set| set.first().map(|l| &l.measured));
     for (direction, figures, rgba) in [
         (Direction::Cw, &f.cw, [1.0, 0.6, 0.1, 1.0]),
         (Direction::Ccw, &f.ccw, [0.2, 0.9, 0.9, 1.0]),
     ] {
-        let Some(first) = laps
-            .iter()
-            .find(|l| l.window.direction == direction && !l.bumps)
-        else {
+        let Some(first) = firsts.get(direction) else {
             continue;
         };
         let cg = first.start_in_world * Point2::new(figures.x_cg_m, figures.y_cg_m);
@@ -229,11 +226,11 @@ pub fn centres_entity(
     }
     if let Some(first) = laps.first() {
         entity.texts.push(text(
-            first.start_in_world.translation.vector.into(),
+            first.measured.start_in_world.translation.vector.into(),
             format!(
                 "E_max,syst {:.1} mm -> {:.1} mm, E_d {:.6}, E_b {:.6}",
                 f.e_max_syst_m * 1e3,
-                calibration.figures_after.e_max_syst_m * 1e3,
+                calibration.after.figures.e_max_syst_m * 1e3,
                 f.e_d,
                 f.e_b
             ),
@@ -264,7 +261,7 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         r_cg_cw_m: f.cw.r_cg_m,
         r_cg_ccw_m: f.ccw.r_cg_m,
         e_max_syst_m: f.e_max_syst_m,
-        e_max_syst_after_m: calibration.figures_after.e_max_syst_m,
+        e_max_syst_after_m: calibration.after.figures.e_max_syst_m,
         alpha_deg: f.alpha_deg,
         beta_deg: f.beta_deg,
         alpha_y_deg: f.alpha_y_deg,
@@ -272,19 +269,22 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         e_d: f.e_d,
         e_b: f.e_b,
         error_type: error_kind_label(f.error_type).to_string(),
-        nominal_wheelbase_m: calibration.robot.wheelbase_m,
-        nominal_wheel_diameter_m: calibration.robot.wheel_diameter_m,
+        nominal_wheelbase_m: calibration.run.robot.wheelbase_m,
+        nominal_wheel_diameter_m: calibration.run.robot.wheel_diameter_m,
         wheelbase_m: c.wheelbase_m,
         left_wheel_diameter_m: c.left_wheel_diameter_m,
         right_wheel_diameter_m: c.right_wheel_diameter_m,
         c_l: c.c_l,
         c_r: c.c_r,
-        square_side_m: calibration.square_side_m,
+        square_side_m: calibration.run.square_side_m,
         e_theta_nonsys_avrg_rad: calibration
             .nonsystematic
             .map_or(0.0, |n| n.e_theta_nonsys_avrg_rad),
         bump_runs: calibration.nonsystematic.map_or(0, |n| n.runs as u32),
-        e_max_syst_after_loo_m: calibration.figures_loo.map_or(0.0, |f| f.e_max_syst_m),
+        e_max_syst_after_loo_m: calibration
+            .after
+            .leave_one_out
+            .map_or(0.0, |f| f.e_max_syst_m),
         exact_refused: exact.err().map(ToString::to_string).unwrap_or_default(),
         exact_e_d: fit.map_or(0.0, |f| f.errors.e_d),
         exact_e_b: fit.map_or(0.0, |f| f.errors.e_b),
@@ -312,7 +312,7 @@ pub fn calibration_metadata(calibration: &Calibration) -> BTreeMap<String, Strin
         ("c_l", c.c_l),
         ("c_r", c.c_r),
         ("e_max_syst_m", f.e_max_syst_m),
-        ("e_max_syst_after_m", calibration.figures_after.e_max_syst_m),
+        ("e_max_syst_after_m", calibration.after.figures.e_max_syst_m),
     ]
     .into_iter()
     .chain(calibration.exact.as_ref().ok().into_iter().flat_map(|e| {

@@ -6,10 +6,10 @@
 use std::path::PathBuf;
 
 use crate::{
+    calibrate::{Calibration, ExactCalibration, SkippedStretch},
     config::{RobotParams, Ros2Params},
     exact::{ExactError, WheelErrors},
     laps::Settled,
-    pipeline::{Calibration, ExactCalibration, SkippedStretch},
     umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
         Scatter,
@@ -289,20 +289,22 @@ impl Report {
         Self {
             schema_version: SCHEMA_VERSION,
             input: calibration
-                .inputs
+                .run
+                .recordings
                 .iter()
                 .map(|i| i.input.path.clone())
                 .collect(),
             robot: robot_report(
-                &calibration.robot,
-                calibration.square_side_m,
-                calibration.square_side_estimated,
+                &calibration.run.robot,
+                calibration.run.square_side_m,
+                calibration.run.square_side_estimated,
             ),
             laps: calibration
                 .laps
                 .iter()
                 .enumerate()
-                .map(|(i, lap)| LapReport {
+                .map(|(i, calibrated)| (i, &calibrated.measured, calibrated))
+                .map(|(i, lap, calibrated)| LapReport {
                     index: i + 1,
                     input: lap.source.clone(),
                     direction: lap.window.direction,
@@ -312,16 +314,16 @@ impl Report {
                     rest_before_ns: lap.window.rest_before_ns,
                     rest_after_ns: lap.window.rest_after_ns,
                     error: lap.error,
-                    error_after: lap.error_after,
+                    error_after: Some(calibrated.after.error),
                     legs_m: lap.window.legs_m,
                     turns_deg: lap.window.turns_rad.map(f64::to_degrees),
                     heading_correction_deg: lap.window.heading_correction_rad.to_degrees(),
                     settled: lap.window.settled,
-                    ellipse_95: lap.ellipse_95,
-                    spread: lap.spread,
+                    ellipse_95: calibrated.noise.map(|n| n.ellipse_95),
+                    spread: calibrated.noise.and_then(|n| n.spread),
                 })
                 .collect(),
-            skipped: calibration.skipped.clone(),
+            skipped: calibration.run.skipped.clone(),
             umbmark: UmbmarkReport {
                 cw: f.cw,
                 ccw: f.ccw,
@@ -338,15 +340,15 @@ impl Report {
             },
             correction: calibration.correction,
             after_correction: AfterReport {
-                e_max_syst_m: calibration.figures_after.e_max_syst_m,
-                cw: calibration.figures_after.cw,
-                ccw: calibration.figures_after.ccw,
+                e_max_syst_m: calibration.after.figures.e_max_syst_m,
+                cw: calibration.after.figures.cw,
+                ccw: calibration.after.figures.ccw,
             },
             honest: HonestReport {
-                e_max_syst_after_loo_m: calibration.figures_loo.map(|f| f.e_max_syst_m),
-                cw: calibration.scatter_after[0],
-                ccw: calibration.scatter_after[1],
-                another_round_advised: calibration.another_round,
+                e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
+                cw: calibration.after.scatter.cw,
+                ccw: calibration.after.scatter.ccw,
+                another_round_advised: calibration.after.another_round,
             },
             nonsystematic: calibration.nonsystematic,
             exact: ExactReport::of(&calibration.exact),
@@ -356,7 +358,7 @@ impl Report {
                 laps: fit.laps,
                 share_inside_95: fit.share_inside_95,
             }),
-            warnings: calibration.warnings.clone(),
+            warnings: calibration.run.warnings.clone(),
         }
     }
 

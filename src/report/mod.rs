@@ -1,4 +1,4 @@
-//! Stage `report`: renders a [`crate::pipeline::Calibration`]
+//! Stage `report`: renders a [`crate::calibrate::Calibration`]
 //! for people and programs.
 //!
 //! In: a calibration. Out: the JSON report ([`json`]) and a short text
@@ -14,22 +14,17 @@ pub mod plots;
 
 use std::io::{self, Write};
 
-use crate::pipeline::Calibration;
+use crate::calibrate::Calibration;
 
 /// Writes the short human summary of a run.
 pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()> {
     let f = &calibration.figures;
     let c = &calibration.correction;
-    let count = |direction, bumps: bool| {
-        calibration
-            .laps
-            .iter()
-            .filter(|l| l.window.direction == direction && l.bumps == bumps)
-            .count()
-    };
+    let count = |direction, bumps: bool| calibration.laps_in(direction, bumps);
     use crate::umbmark::Direction::{Ccw, Cw};
     let inputs: Vec<String> = calibration
-        .inputs
+        .run
+        .recordings
         .iter()
         .map(|i| i.input.path.display().to_string())
         .collect();
@@ -43,7 +38,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
             0 => String::new(),
             n => format!(", {n} bump runs"),
         },
-        calibration.skipped.len()
+        calibration.run.skipped.len()
     )?;
     writeln!(
         out,
@@ -57,7 +52,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         out,
         "  E_max,syst {:.1} mm -> {:.1} mm after correction",
         f.e_max_syst_m * 1e3,
-        calibration.figures_after.e_max_syst_m * 1e3
+        calibration.after.figures.e_max_syst_m * 1e3
     )?;
     writeln!(
         out,
@@ -120,14 +115,14 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
 /// stderr): the stretches that are not laps, and the warnings.
 pub fn diagnostics(calibration: &Calibration) -> Vec<String> {
     let mut lines = Vec::new();
-    if let Some(first) = calibration.skipped.first() {
-        let n = calibration.skipped.len();
+    if let Some(first) = calibration.run.skipped.first() {
+        let n = calibration.run.skipped.len();
         lines.push(format!(
             "{n} {} of motion skipped as not laps (listed in report.md), the first: {}",
             if n == 1 { "stretch" } else { "stretches" },
             first.stretch.reason
         ));
     }
-    lines.extend(calibration.warnings.iter().cloned());
+    lines.extend(calibration.run.warnings.iter().cloned());
     lines
 }

@@ -10,8 +10,8 @@ use plotters::{coord::types::RangedCoordf64, prelude::*};
 
 use super::json::Report;
 use crate::{
+    calibrate::{LapPaths, MAX_PATH_POINTS},
     math::thin,
-    pipeline::{LapPaths, MAX_PATH_POINTS},
     umbmark::Direction,
 };
 

@@ -7,7 +7,7 @@ use std::{
 };
 
 use umbmark::{
-    pipeline::{self, CalibrateOptions, Calibration, Input},
+    calibrate::{self, CalibrateOptions, Calibration, Input},
     simulate::{SimConfig, Simulation, simulate},
     write,
 };
@@ -32,7 +32,7 @@ pub fn simulated(dir: &Path, name: &str, config: &SimConfig) -> (Simulation, Pat
 
 /// Calibrates one recording with default options.
 pub fn calibrate(path: &Path) -> Calibration {
-    pipeline::calibrate(
+    calibrate::calibrate(
         &[Input {
             path: path.to_path_buf(),
             bumps: false,
@@ -90,37 +90,37 @@ pub fn assert_agrees(calibration: &Calibration, expected: &serde_json::Value, na
         );
     };
     assert!(
-        calibration.skipped.is_empty(),
+        calibration.run.skipped.is_empty(),
         "{name}: {:?}",
-        calibration.skipped
+        calibration.run.skipped
     );
     let laps = expected["laps"].as_array().unwrap();
     assert_eq!(calibration.laps.len(), laps.len(), "{name}: laps");
     for (i, (lap, want)) in calibration.laps.iter().zip(laps).enumerate() {
         let what = |field: &str| format!("lap {} {field}", i + 1);
         assert_eq!(
-            lap.window.direction.to_string(),
+            lap.measured.window.direction.to_string(),
             want["direction"].as_str().unwrap(),
             "{name}: {}",
             what("direction")
         );
         assert_eq!(
-            lap.window.start_time_ns,
+            lap.measured.window.start_time_ns,
             want["start_time_ns"].as_i64().unwrap(),
             "{name}: {}",
             what("start")
         );
         assert_eq!(
-            lap.window.end_time_ns,
+            lap.measured.window.end_time_ns,
             want["end_time_ns"].as_i64().unwrap(),
             "{name}: {}",
             what("end")
         );
         let e = &want["error"];
-        close(lap.error.x_m, number(&e["x_m"]), &what("eps_x"));
-        close(lap.error.y_m, number(&e["y_m"]), &what("eps_y"));
+        close(lap.measured.error.x_m, number(&e["x_m"]), &what("eps_x"));
+        close(lap.measured.error.y_m, number(&e["y_m"]), &what("eps_y"));
         close(
-            lap.error.theta_rad,
+            lap.measured.error.theta_rad,
             number(&e["theta_rad"]),
             &what("eps_theta"),
         );

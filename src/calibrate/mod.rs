@@ -1,0 +1,306 @@
+//! Stage `calibrate`: the calibration of one run, as a short orchestrator
+//! over stages that each take an immutable input and return an immutable
+//! result:
+//!
+//! ```text
+//! recording   each recording streamed once, in parallel: laps found and
+//!   |         measured against the ground truth        -> Recording
+//! assemble    the run's recordings pooled: one robot, L, the laps
+//!   |                                                   -> Assembled
+//! figures     UMBmark on the nominal return errors      -> Umbmark
+//! read_back   each lap read back once, in parallel      -> ReadBack
+//! figures     after correction, leave-one-out, wheel noise, exact fit,
+//!             extended UMBmark                          -> Calibration
+//! ```
+//!
+//! In: the recordings of one run ([`Input`]s) and [`CalibrateOptions`].
+//! Out: a [`Calibration`]. A new calibration method is a function of the
+//! laps in [`figures`] (of the read-back laps when it needs their samples),
+//! called from [`combine`]; a new input source goes into `read`, which hands
+//! samples to [`recording`].
+
+mod assemble;
+pub mod figures;
+pub mod read_back;
+pub mod recording;
+pub mod spill;
+mod truth;
+
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+
+pub use assemble::{Assembled, Run};
+pub use figures::{AfterFigures, ExactCalibration, LapNoise, Umbmark};
+pub use read_back::{
+    AfterCorrection, LapPaths, MAX_PATH_POINTS, ReadBack, ReadBackPlan, figures_with, lap_ellipses,
+    lap_paths_over,
+};
+pub use recording::{Input, MeasuredLap, Recording, SkippedStretch, clean_options, robot_params};
+
+use crate::{
+    config,
+    exact::{ExactError, ExactOptions},
+    laps::LapOptions,
+    odometry::OdometryParams,
+    read::{self, SelectOptions},
+    umbmark::{Correction, Direction, Figures, Nonsystematic, PerDirection},
+    uncertainty::NoiseFit,
+};
+
+/// What can stop a run.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// A recording could not be read.
+    #[error(transparent)]
+    Read(#[from] read::ReadError),
+    /// A parameter is missing or wrong.
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    /// The robot TOML file could not be read.
+    #[error("cannot read {path}: {source}")]
+    RobotFile {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// No lap was found in a direction.
+    #[error("no {direction} lap found in {inputs}{}", skipped_note(*.skipped, .first_skipped, .notes))]
+    NoLaps {
+        /// The direction without laps.
+        direction: Direction,
+        /// The inputs of the run.
+        inputs: String,
+        /// How many stretches were skipped.
+        skipped: usize,
+        /// Why the first of them was.
+        first_skipped: Option<String>,
+        /// What else went wrong on the way (skipped messages, a cut file).
+        notes: Vec<String>,
+    },
+    /// The scratch file of the laps failed.
+    #[error("cannot use the temporary file that holds the laps: {0}")]
+    Spill(std::io::Error),
+    /// A damaged recording, with `--strict`.
+    #[error("{path} is damaged (--strict makes this an error): {}", .problems.join("; "))]
+    Damaged {
+        /// The recording.
+        path: PathBuf,
+        /// What is wrong.
+        problems: Vec<String>,
+    },
+    /// The recordings of one run describe different robots.
+    #[error("{path} has other robot parameters than {first}: one run must be one robot")]
+    MixedRobots {
+        /// The first recording.
+        first: PathBuf,
+        /// The one that differs.
+        path: PathBuf,
+    },
+}
+
+fn skipped_note(skipped: usize, first: &Option<String>, notes: &[String]) -> String {
+    let mut parts = Vec::new();
+    if let Some(first) = first {
+        parts.push(format!(
+            "{skipped} {} of motion {} not laps, the first: {first}",
+            if skipped == 1 { "stretch" } else { "stretches" },
+            if skipped == 1 { "is" } else { "are" }
+        ));
+    }
+    parts.extend(notes.iter().cloned());
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", parts.join("; "))
+    }
+}
+
+/// The result of a calibration stage.
+pub type Result<T> = std::result::Result<T, CalibrateError>;
+
+/// Options of a calibration run.
+#[derive(Debug, Clone)]
+pub struct CalibrateOptions {
+    /// A TOML file whose keys override the recordings' `umbmark.robot` record.
+    pub robot_file: Option<PathBuf>,
+    /// Which channels to read.
+    pub select: SelectOptions,
+    /// Lap segmentation tolerances.
+    pub laps: LapOptions,
+    /// Longest distance in time from a lap's start or end to the
+    /// ground-truth sample used, s.
+    pub max_ground_truth_gap_s: f64,
+    /// How far back in time an encoder sample may arrive and still be put in order, s.
+    pub reorder_window_s: f64,
+    /// Wheel speed above which an encoder step is a glitch, m/s.
+    pub max_wheel_speed_mps: f64,
+    /// A damaged recording (cut short, corrupt chunks) is an error.
+    pub strict: bool,
+}
+
+impl Default for CalibrateOptions {
+    fn default() -> Self {
+        Self {
+            robot_file: None,
+            select: SelectOptions::default(),
+            laps: LapOptions::default(),
+            max_ground_truth_gap_s: 0.5,
+            reorder_window_s: 0.5,
+            max_wheel_speed_mps: 5.0,
+            strict: false,
+        }
+    }
+}
+
+/// A lap of the calibration: as measured, after correction, and against
+/// the fitted wheel noise.
+#[derive(Debug, Clone)]
+pub struct Lap {
+    /// The lap as found and measured with the nominal parameters.
+    pub measured: MeasuredLap,
+    /// The lap dead-reckoned with the correction.
+    pub after: AfterCorrection,
+    /// Its predicted ellipse and spread, when the wheel noise was fitted.
+    pub noise: Option<LapNoise>,
+}
+
+impl AsRef<MeasuredLap> for Lap {
+    fn as_ref(&self) -> &MeasuredLap {
+        &self.measured
+    }
+}
+
+/// The laps of one kind (bump runs or not) by direction, in order.
+pub fn lap_sets<L: AsRef<MeasuredLap>>(laps: &[L], bumps: bool) -> PerDirection<Vec<&L>> {
+    PerDirection::split(laps.iter().filter(|l| l.as_ref().bumps == bumps), |l| {
+        l.as_ref().window.direction
+    })
+}
+
+/// The outcome of a calibration run.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// The run: its recordings, robot, square, skipped stretches and
+    /// warnings.
+    pub run: Run,
+    /// All laps, by recording order then start time.
+    pub laps: Vec<Lap>,
+    /// UMBmark figures of the bump-free laps.
+    pub figures: Figures,
+    /// The corrected parameters.
+    pub correction: Correction,
+    /// The bump-free laps dead-reckoned with the correction.
+    pub after: AfterFigures,
+    /// The extended UMBmark's figure, when there are bump runs.
+    pub nonsystematic: Option<Nonsystematic>,
+    /// The wheel noise fitted to the scatter of the laps, when a direction
+    /// has two bump-free laps or more.
+    pub wheel_noise: Option<NoiseFit>,
+    /// The exact calibration of the whole laps, or why the laps cannot
+    /// give one.
+    pub exact: std::result::Result<ExactCalibration, ExactError>,
+}
+
+impl Calibration {
+    /// The odometry with the corrected parameters.
+    pub fn corrected_params(&self) -> OdometryParams {
+        let c = &self.correction;
+        OdometryParams::corrected(&self.run.robot, c.c_l, c.c_r, c.wheelbase_m)
+    }
+
+    /// How many laps of `direction` there are, bump runs or not.
+    pub fn laps_in(&self, direction: Direction, bumps: bool) -> usize {
+        lap_sets(&self.laps, bumps).get(direction).len()
+    }
+
+    /// Whether anything was skipped or lost (exit code 3).
+    pub fn lost_something(&self) -> bool {
+        !self.run.skipped.is_empty()
+            || self.run.recordings.iter().any(|r| {
+                r.stats.cut.is_some()
+                    || !r.stats.corrupt_chunks.is_empty()
+                    || r.clean.lost_something()
+                    || r.truth_duplicates > 0
+                    || r.stats.undecodable_messages > 0
+                    || r.stats.skipped_joint_states > 0
+            })
+    }
+}
+
+/// Calibrates from the laps of `inputs` (one run).
+pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibration> {
+    let recordings: Vec<Recording> = inputs
+        .par_iter()
+        .map(|input| recording::read(input, options))
+        .collect::<Result<_>>()?;
+    combine(recordings)
+}
+
+/// Calibrates from the laps of `recordings` (one run, at least one).
+pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
+    let Assembled { run, laps } = assemble::assemble(recordings)?;
+    let (robot, square_side_m) = (&run.robot, run.square_side_m);
+    let umbmark = Umbmark::of(&laps, robot, square_side_m);
+    let plan = ReadBackPlan {
+        nominal: OdometryParams::nominal(robot),
+        corrected: umbmark.corrected,
+        leave_one_out: figures::leave_one_out_params(&laps, robot, square_side_m),
+        exact: ExactOptions::default().for_laps(laps.iter().filter(|l| !l.bumps).count()),
+        path_points: read_back::path_points(laps.len()),
+    };
+    let (after, leave_one_out, tracks) = split_read_back(read_back::read_back(&laps, &plan)?);
+    let after_refs: Vec<&AfterCorrection> = after.iter().collect();
+    let after_figures = AfterFigures::of(
+        &laps,
+        &after_refs,
+        &leave_one_out,
+        square_side_m,
+        robot,
+        &umbmark.correction,
+    );
+    let (wheel_noise, lap_noise) = match figures::lap_noise(&laps, &after_refs) {
+        Some((fit, noise)) => (Some(fit), noise.into_iter().map(Some).collect()),
+        None => (None, vec![None; laps.len()]),
+    };
+    let exact = figures::exact_calibration(robot, &laps, tracks, &umbmark.figures, square_side_m);
+    let nonsystematic = figures::nonsystematic(&laps, &umbmark.figures);
+    let laps = laps
+        .into_iter()
+        .zip(after)
+        .zip(lap_noise)
+        .map(|((measured, after), noise)| Lap {
+            measured,
+            after,
+            noise,
+        })
+        .collect();
+    Ok(Calibration {
+        run,
+        laps,
+        figures: umbmark.figures,
+        correction: umbmark.correction,
+        after: after_figures,
+        nonsystematic,
+        wheel_noise,
+        exact,
+    })
+}
+
+type SplitReadBack = (
+    Vec<AfterCorrection>,
+    Vec<Option<crate::umbmark::ReturnError>>,
+    Vec<Option<crate::exact::LapTrack>>,
+);
+
+/// The read-back's parts, each one per lap.
+fn split_read_back(read_back: Vec<ReadBack>) -> SplitReadBack {
+    let mut split: SplitReadBack = Default::default();
+    for r in read_back {
+        split.0.push(r.after);
+        split.1.push(r.leave_one_out);
+        split.2.push(r.track);
+    }
+    split
+}

@@ -1,0 +1,371 @@
+//! Stage `recording`: one recording streamed once. Its encoder samples are
+//! cleaned and segmented into laps as they pass; each lap is measured
+//! against the ground truth held around it, and its samples are kept on disk
+//! for the later stages.
+//!
+//! In: an [`Input`] and the [`CalibrateOptions`]. Out: a [`Recording`]: its
+//! robot parameters, channels and counts, its [`MeasuredLap`]s and its
+//! skipped stretches.
+
+use std::{
+    path::{Path, PathBuf},
+    sync::Arc,
+};
+
+use super::{
+    CalibrateError, CalibrateOptions, Result,
+    spill::{Spill, Spilled},
+    truth::{GroundTruthTrack, RestSide},
+};
+use crate::{
+    clean::{CleanOptions, CleanStats, EncoderCleaner},
+    config::{self, RawParams, RobotParams},
+    laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
+    math::Pose2,
+    odometry::{OdometryParams, integrate},
+    read::{self, ChannelKind, SampleStats, Selection},
+    samples::{EncoderSample, PoseSample, Sample},
+    umbmark::{ReturnError, return_error},
+};
+
+/// One recording of a run.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Input {
+    /// The file.
+    pub path: PathBuf,
+    /// Its laps are bump runs (extended UMBmark), from `--bumps`.
+    pub bumps: bool,
+}
+
+/// A skipped stretch and the recording it is in.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SkippedStretch {
+    /// The recording.
+    pub input: PathBuf,
+    /// The stretch.
+    #[serde(flatten)]
+    pub stretch: Skipped,
+}
+
+/// A lap of one recording, measured against the ground truth: what the
+/// later stages start from. Its samples are kept on disk.
+#[derive(Debug, Clone)]
+pub struct MeasuredLap {
+    /// The recording it came from.
+    pub source: PathBuf,
+    /// Whether it is a bump run.
+    pub bumps: bool,
+    /// Where and how the lap was found (without its samples).
+    pub window: LapWindow,
+    /// Ground truth at the lap's start, world frame.
+    pub start_in_world: Pose2,
+    /// Ground truth at the lap's end, world frame.
+    pub end_in_world: Pose2,
+    /// Ground truth at the end in the lap-start frame (`absolute`).
+    pub absolute_in_lap: Pose2,
+    /// Return error with the nominal parameters.
+    pub error: ReturnError,
+    /// The lap's encoder samples and ground truth, kept on disk.
+    pub data: Spilled,
+}
+
+impl MeasuredLap {
+    /// The lap's encoder samples, from its start to its end.
+    pub fn encoders(&self) -> Result<Vec<EncoderSample>> {
+        self.data.encoders().map_err(CalibrateError::Spill)
+    }
+
+    /// The ground-truth samples from the lap's start to its end.
+    pub fn truth_path(&self) -> Result<Vec<PoseSample>> {
+        self.data.truth().map_err(CalibrateError::Spill)
+    }
+}
+
+impl AsRef<MeasuredLap> for MeasuredLap {
+    fn as_ref(&self) -> &MeasuredLap {
+        self
+    }
+}
+
+/// What reading one recording gave.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// The recording.
+    pub input: Input,
+    /// Its parameters.
+    pub robot: RobotParams,
+    /// What the recording holds.
+    pub summary: read::RecordingSummary,
+    /// The channels used.
+    pub selection: Selection,
+    /// Counts from reading.
+    pub stats: SampleStats,
+    /// How the encoder stream was cleaned.
+    pub clean_options: CleanOptions,
+    /// How its laps were found.
+    pub lap_options: LapOptions,
+    /// What cleaning the encoder stream dropped or flagged.
+    pub clean: CleanStats,
+    /// Ground-truth samples dropped for repeating another's time.
+    pub truth_duplicates: u64,
+    /// Lengths of legs that were not about L (to tell a wrong L).
+    pub rejected_legs_m: Vec<f64>,
+    /// Laps found, by start time.
+    pub laps: Vec<MeasuredLap>,
+    /// Stretches skipped, by start time.
+    pub skipped: Vec<Skipped>,
+}
+
+/// Reads the parameters of one recording whose encoders are `encoders`.
+pub fn robot_params(
+    summary: &read::RecordingSummary,
+    encoders: ChannelKind,
+    robot_file: Option<&Path>,
+) -> Result<RobotParams> {
+    let mut raw = RawParams::default();
+    if let Some(values) = summary.metadata_record(config::ROBOT_RECORD) {
+        raw.add_metadata(summary.path.clone(), values);
+    }
+    if let Some(path) = robot_file {
+        let text = std::fs::read_to_string(path).map_err(|source| CalibrateError::RobotFile {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        raw.add_toml(path.to_path_buf(), &text)?;
+    }
+    let angles = (encoders == ChannelKind::JointState).then_some(read::JOINT_TICKS_PER_REV);
+    Ok(raw.resolve(angles)?)
+}
+
+/// Whether a recording's `umbmark.test` record says it is a bump run.
+fn is_bump_recording(summary: &read::RecordingSummary) -> bool {
+    summary
+        .metadata_record(config::TEST_RECORD)
+        .and_then(|values| values.get("bumps"))
+        .and_then(|bumps| bumps.trim().parse::<f64>().ok())
+        .is_some_and(|bumps| bumps > 0.0)
+}
+
+/// Reads one recording: finds its laps and measures their return errors
+/// against the ground truth, streaming.
+pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
+    let summary = read::quick_summary(&input.path)?;
+    let selection = read::select_channels(&summary, &options.select)?;
+    let robot = robot_params(
+        &summary,
+        selection.encoders.kind,
+        options.robot_file.as_deref(),
+    )?;
+    let bumps = input.bumps || is_bump_recording(&summary);
+    let nominal = OdometryParams::nominal(&robot);
+    let mut laps = LapAssembler {
+        source: &input.path,
+        spill: Spill::new().map_err(CalibrateError::Spill)?,
+        bumps,
+        nominal,
+        segmenter: Segmenter::new(nominal, robot.square_side_m, options.laps),
+        truth: GroundTruthTrack::new((options.max_ground_truth_gap_s * 1e9) as i64),
+        pending: Vec::new(),
+        laps: Vec::new(),
+        skipped: Vec::new(),
+    };
+    let clean_options = clean_options(&robot, options);
+    let mut cleaner = EncoderCleaner::new(clean_options);
+    let decode = robot.decode_options();
+    let stats = read::read_samples(&summary, &selection, &decode, |sample| match sample {
+        Sample::Pose(pose) => laps.truth.push(pose),
+        Sample::Encoder(encoder) => {
+            for sample in cleaner.push(encoder) {
+                laps.push(sample);
+            }
+        }
+    })?;
+    let (rest, clean) = cleaner.finish();
+    for sample in rest {
+        laps.push(sample);
+    }
+    let (laps, skipped, rejected_legs_m, truth_duplicates) = laps.finish();
+    if options.strict {
+        let damage = read::Damage {
+            cut: stats.cut.clone(),
+            corrupt_chunks: stats.corrupt_chunks.clone(),
+        };
+        if !damage.is_empty() {
+            return Err(CalibrateError::Damaged {
+                path: input.path.clone(),
+                problems: damage.describe(),
+            });
+        }
+    }
+    Ok(Recording {
+        input: input.clone(),
+        robot,
+        summary,
+        selection,
+        stats,
+        clean_options,
+        lap_options: options.laps,
+        clean,
+        truth_duplicates,
+        laps,
+        skipped,
+        rejected_legs_m,
+    })
+}
+
+/// How the encoder stream of a robot is cleaned.
+pub fn clean_options(robot: &RobotParams, options: &CalibrateOptions) -> CleanOptions {
+    let nominal = OdometryParams::nominal(robot);
+    CleanOptions {
+        reorder_window_ns: (options.reorder_window_s * 1e9) as i64,
+        max_wheel_speed_mps: options.max_wheel_speed_mps,
+        ..CleanOptions::new(
+            nominal.left_m_per_tick.max(nominal.right_m_per_tick),
+            robot.counter_bits,
+        )
+    }
+}
+
+/// Finds the laps of one recording as its samples stream past, and
+/// measures each against the ground truth held around it.
+struct LapAssembler<'a> {
+    source: &'a Path,
+    spill: Arc<Spill>,
+    bumps: bool,
+    nominal: OdometryParams,
+    segmenter: Segmenter,
+    truth: GroundTruthTrack,
+    /// Laps found, waiting for the ground truth after their end.
+    pending: Vec<LapWindow>,
+    laps: Vec<MeasuredLap>,
+    skipped: Vec<Skipped>,
+}
+
+impl LapAssembler<'_> {
+    fn push(&mut self, sample: EncoderSample) {
+        self.segmenter.push(sample);
+        for found in self.segmenter.drain() {
+            match found {
+                Found::Lap(window) => self.pending.push(window),
+                Found::Skipped(stretch) => self.skipped.push(stretch),
+            }
+        }
+        let latest = self.truth.latest_ns().unwrap_or(i64::MIN);
+        let (ready, waiting): (Vec<_>, Vec<_>) = self
+            .pending
+            .drain(..)
+            .partition(|w| latest > w.rest_after_ns);
+        self.pending = waiting;
+        for window in ready {
+            self.measure(window);
+        }
+        let keep_from = self
+            .pending
+            .iter()
+            .map(|w| w.rest_before_ns)
+            .chain(self.segmenter.earliest_pending_ns())
+            .min()
+            .unwrap_or(sample.time_ns);
+        self.truth.forget_before(keep_from);
+    }
+
+    fn measure(&mut self, window: LapWindow) {
+        match measure_lap(
+            self.source,
+            self.bumps,
+            window,
+            &self.truth,
+            self.nominal,
+            &self.spill,
+        ) {
+            Ok(lap) => self.laps.push(lap),
+            Err(stretch) => self.skipped.push(stretch),
+        }
+    }
+
+    /// The laps and skipped stretches by start time, the legs rejected as
+    /// not about L, and the ground-truth duplicates dropped.
+    fn finish(mut self) -> (Vec<MeasuredLap>, Vec<Skipped>, Vec<f64>, u64) {
+        let rejected_legs_m = self.segmenter.rejected_legs_m().to_vec();
+        let segmenter = std::mem::replace(
+            &mut self.segmenter,
+            Segmenter::new(self.nominal, None, LapOptions::default()),
+        );
+        for found in segmenter.finish() {
+            match found {
+                Found::Lap(window) => self.pending.push(window),
+                Found::Skipped(stretch) => self.skipped.push(stretch),
+            }
+        }
+        for window in std::mem::take(&mut self.pending) {
+            self.measure(window);
+        }
+        self.laps.sort_by_key(|l| l.window.start_time_ns);
+        self.skipped.sort_by_key(|s| s.start_time_ns);
+        (
+            self.laps,
+            self.skipped,
+            rejected_legs_m,
+            self.truth.duplicates(),
+        )
+    }
+}
+
+fn measure_lap(
+    source: &Path,
+    bumps: bool,
+    window: LapWindow,
+    truth: &GroundTruthTrack,
+    nominal: OdometryParams,
+    spill: &Arc<Spill>,
+) -> std::result::Result<MeasuredLap, Skipped> {
+    let skip = |reason: String| Skipped {
+        start_time_ns: window.start_time_ns,
+        end_time_ns: window.end_time_ns,
+        reason: format!("{} lap: {reason}", window.direction),
+    };
+    let start_in_world = truth
+        .rest_pose(
+            window.rest_before_ns,
+            window.start_time_ns,
+            RestSide::Before,
+        )
+        .map_err(|r| skip(format!("at its start, {r}")))?;
+    let end_in_world = truth
+        .rest_pose(window.end_time_ns, window.rest_after_ns, RestSide::After)
+        .map_err(|r| skip(format!("at its end, {r}")))?;
+    let absolute_in_lap = start_in_world.inverse() * end_in_world;
+    // Ground truth that stands still while the encoders drive a square is
+    // the wrong channel, or a tracker that lost the robot.
+    let mean_leg_m = window.legs_m.iter().sum::<f64>() / 4.0;
+    let moved_m = truth
+        .between(window.start_time_ns, window.end_time_ns)
+        .map(|s| (s.pose_in_world.translation.vector - start_in_world.translation.vector).norm())
+        .fold(0.0, f64::max);
+    if moved_m < 0.1 * mean_leg_m {
+        return Err(skip(format!(
+            "the ground truth hardly moves ({moved_m:.3} m at most) while the odometry drives legs of {mean_leg_m:.3} m"
+        )));
+    }
+    let (calculated, turn) = integrate(nominal, &window.encoders);
+    let error = return_error(&absolute_in_lap, &calculated, turn);
+    let truth_path: Vec<PoseSample> = truth
+        .between(window.start_time_ns, window.end_time_ns)
+        .copied()
+        .collect();
+    let data = spill
+        .put(&window.encoders, &truth_path)
+        .map_err(|e| skip(format!("cannot keep its samples: {e}")))?;
+    let mut window = window;
+    window.encoders = Vec::new();
+    Ok(MeasuredLap {
+        source: source.to_path_buf(),
+        bumps,
+        window,
+        start_in_world,
+        end_in_world,
+        absolute_in_lap,
+        error,
+        data,
+    })
+}
