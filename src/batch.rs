@@ -274,7 +274,12 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             status: if lost { Status::Partial } else { Status::Ok },
             note: lost.then(|| {
                 let skipped = calibration.run.skipped.len();
-                let mut notes = calibration.run.warnings.clone();
+                let mut notes: Vec<String> = calibration
+                    .run
+                    .warnings
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect();
                 if skipped > 0 {
                     notes.insert(0, format!("{skipped} stretches skipped"));
                 }

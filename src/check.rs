@@ -7,26 +7,129 @@
 //! the command line's flags, the verdicts, JUnit and the README's table
 //! (kept in step by a test) are made from it.
 
-use std::{collections::BTreeMap, path::Path};
+use std::{collections::BTreeMap, fmt, path::Path};
 
-use crate::{batch::RunRow, config::ConfigError};
+use crate::{batch::RunRow, config::ConfigError, diagnostics::Diagnostic};
 
-/// The outcome of one threshold for one run.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+/// The outcome of one threshold for one run. Its `Display` is what a
+/// person reads; its [`Diagnostic::code`] what a machine does.
+#[derive(Debug, Clone)]
 pub struct Verdict {
     /// The run.
     pub run: String,
-    /// The threshold's key, e.g. `max_e_max_syst_m`; `None` when the run
-    /// could not be calibrated at all.
-    pub threshold: Option<&'static str>,
+    /// The threshold; `None` when the run could not be calibrated at all.
+    pub threshold: Option<&'static Threshold>,
     /// The limit.
     pub limit: f64,
-    /// The run's value.
-    pub value: Option<f64>,
-    /// Whether the run is within the limit.
-    pub passed: bool,
-    /// What a person reads.
-    pub message: String,
+    /// What the run's value did against it.
+    pub finding: Finding,
+    /// The counts behind a counted value, in words (see
+    /// [`Threshold::counted`]).
+    pub counted: Option<String>,
+}
+
+/// What a run's value did against a limit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Finding {
+    /// The value is within the limit (equal to it included).
+    Within {
+        /// The value.
+        value: f64,
+    },
+    /// The value is on the failing side of the limit.
+    Beyond {
+        /// The value.
+        value: f64,
+    },
+    /// The run cannot give the figure: the threshold fails.
+    Unavailable {
+        /// Why not.
+        reason: String,
+    },
+    /// The run could not be calibrated.
+    NotCalibrated {
+        /// Why not.
+        error: String,
+    },
+}
+
+impl Verdict {
+    /// Whether the run passes.
+    pub fn passed(&self) -> bool {
+        matches!(self.finding, Finding::Within { .. })
+    }
+
+    /// The run's value, when it has one.
+    pub fn value(&self) -> Option<f64> {
+        match self.finding {
+            Finding::Within { value } | Finding::Beyond { value } => Some(value),
+            _ => None,
+        }
+    }
+
+    /// The threshold's key, e.g. `max_e_max_syst_m`.
+    pub fn key(&self) -> Option<&'static str> {
+        self.threshold.map(|t| t.key)
+    }
+}
+
+impl Diagnostic for Verdict {
+    fn code(&self) -> &'static str {
+        match self.finding {
+            Finding::Within { .. } => "within_limit",
+            Finding::Beyond { .. } => "limit_exceeded",
+            Finding::Unavailable { .. } => "figure_unavailable",
+            Finding::NotCalibrated { .. } => "run_failed",
+        }
+    }
+}
+
+impl fmt::Display for Verdict {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (run, limit) = (&self.run, self.limit);
+        let Some(t) = self.threshold else {
+            let error = match &self.finding {
+                Finding::NotCalibrated { error } => error.as_str(),
+                _ => "unknown error",
+            };
+            return write!(f, "{run} could not be calibrated: {error}");
+        };
+        let (key, what) = (t.key, t.what);
+        let by = |value: f64| (value - limit).abs();
+        match (&self.finding, &self.counted, t.bound) {
+            (Finding::Unavailable { reason }, _, _) => write!(
+                f,
+                "{run}: {what} is not available ({reason}), so {key} = {limit} fails"
+            ),
+            (Finding::NotCalibrated { error }, _, _) => {
+                write!(f, "{run} could not be calibrated: {error}")
+            }
+            (Finding::Within { .. }, Some(counted), _) => {
+                write!(f, "{run}: {counted}, at least {limit} each")
+            }
+            (Finding::Beyond { value }, Some(counted), _) => write!(
+                f,
+                "{run}: {counted}, fewer than {key} = {limit} by {}",
+                by(*value)
+            ),
+            (Finding::Within { value }, None, Bound::AtMost) => {
+                write!(f, "{run}: {what} = {value} is within {key} = {limit}")
+            }
+            (Finding::Beyond { value }, None, Bound::AtMost) => write!(
+                f,
+                "{run}: {what} = {value} exceeds {key} = {limit} by {}",
+                by(*value)
+            ),
+            (Finding::Within { value }, None, Bound::AtLeast) => {
+                write!(f, "{run}: {what} = {value} is at least {key} = {limit}")
+            }
+            (Finding::Beyond { value }, None, Bound::AtLeast) => write!(
+                f,
+                "{run}: {what} = {value} is below {key} = {limit} by {}",
+                by(*value)
+            ),
+        }
+    }
 }
 
 /// Which side of its limit a value must stay on.
@@ -69,6 +172,9 @@ pub struct Threshold {
     pub range: Range,
     /// The run's value, or why the run has none.
     pub read: fn(&RunRow) -> Result<f64, String>,
+    /// For a value counted over the directions, the counts in words (the
+    /// verdict says them instead of the value).
+    pub counted: Option<fn(&RunRow) -> String>,
 }
 
 impl Threshold {
@@ -130,6 +236,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtMost,
         range: Range::NonNegative,
         read: |row| row.e_max_syst_m.map_or_else(|| missing("E_max,syst"), Ok),
+        counted: None,
     },
     Threshold {
         key: "max_e_max_syst_after_m",
@@ -142,6 +249,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
             row.e_max_syst_after_m
                 .map_or_else(|| missing("figure after correction"), Ok)
         },
+        counted: None,
     },
     Threshold {
         key: "max_e_max_syst_after_loo_m",
@@ -156,6 +264,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
                 Ok,
             )
         },
+        counted: None,
     },
     Threshold {
         key: "max_ed_deviation",
@@ -169,6 +278,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
                 .map(|e| (e - 1.0).abs())
                 .map_or_else(|| missing("E_d"), Ok)
         },
+        counted: None,
     },
     Threshold {
         key: "max_eb_deviation",
@@ -182,6 +292,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
                 .map(|e| (e - 1.0).abs())
                 .map_or_else(|| missing("E_b"), Ok)
         },
+        counted: None,
     },
     Threshold {
         key: "max_exact_e_max_syst_after_loo_m",
@@ -191,6 +302,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtMost,
         range: Range::NonNegative,
         read: |row| exact(row, row.exact_e_max_syst_after_loo_m),
+        counted: None,
     },
     Threshold {
         key: "max_es_deviation",
@@ -200,6 +312,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtMost,
         range: Range::NonNegative,
         read: |row| exact(row, row.exact_e_s.map(|e| (e - 1.0).abs())),
+        counted: None,
     },
     Threshold {
         key: "max_wheel_noise_m",
@@ -209,6 +322,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtMost,
         range: Range::NonNegative,
         read: |row| noise(row.wheel_noise_m),
+        counted: None,
     },
     Threshold {
         key: "min_share_inside_95",
@@ -218,6 +332,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtLeast,
         range: Range::Share,
         read: |row| noise(row.share_inside_95),
+        counted: None,
     },
     Threshold {
         key: "min_laps_per_direction",
@@ -227,6 +342,7 @@ pub const THRESHOLDS: [Threshold; 10] = [
         bound: Bound::AtLeast,
         range: Range::Count,
         read: |row| Ok(row.laps_cw.min(row.laps_ccw) as f64),
+        counted: Some(|row| format!("{} cw and {} ccw laps", row.laps_cw, row.laps_ccw)),
     },
 ];
 
@@ -320,56 +436,18 @@ impl Thresholds {
 
 /// The verdict of one threshold; a figure the run cannot give fails it.
 fn verdict(row: &RunRow, t: &'static Threshold, limit: f64) -> Verdict {
-    let (run, key, what) = (&row.name, t.key, t.what);
-    let value = (t.read)(row);
-    let (passed, message) = match (&value, t.bound) {
-        (Err(reason), _) => (
-            false,
-            format!("{run}: {what} is not available ({reason}), so {key} = {limit} fails"),
-        ),
-        (Ok(value), _) if t.key == "min_laps_per_direction" => {
-            let passed = *value >= limit;
-            let laps = format!("{} cw and {} ccw laps", row.laps_cw, row.laps_ccw);
-            let message = if passed {
-                format!("{run}: {laps}, at least {limit} each")
-            } else {
-                format!(
-                    "{run}: {laps}, fewer than {key} = {limit} by {}",
-                    limit - value
-                )
-            };
-            (passed, message)
-        }
-        (Ok(value), Bound::AtMost) if *value <= limit => (
-            true,
-            format!("{run}: {what} = {value} is within {key} = {limit}"),
-        ),
-        (Ok(value), Bound::AtMost) => (
-            false,
-            format!(
-                "{run}: {what} = {value} exceeds {key} = {limit} by {}",
-                value - limit
-            ),
-        ),
-        (Ok(value), Bound::AtLeast) if *value >= limit => (
-            true,
-            format!("{run}: {what} = {value} is at least {key} = {limit}"),
-        ),
-        (Ok(value), Bound::AtLeast) => (
-            false,
-            format!(
-                "{run}: {what} = {value} is below {key} = {limit} by {}",
-                limit - value
-            ),
-        ),
+    let finding = match ((t.read)(row), t.bound) {
+        (Err(reason), _) => Finding::Unavailable { reason },
+        (Ok(value), Bound::AtMost) if value <= limit => Finding::Within { value },
+        (Ok(value), Bound::AtLeast) if value >= limit => Finding::Within { value },
+        (Ok(value), _) => Finding::Beyond { value },
     };
     Verdict {
-        run: run.to_string(),
-        threshold: Some(key),
+        run: row.name.clone(),
+        threshold: Some(t),
         limit,
-        value: value.ok(),
-        passed,
-        message,
+        finding,
+        counted: t.counted.map(|counted| counted(row)),
     }
 }
 
@@ -380,13 +458,13 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
             run: row.name.clone(),
             threshold: None,
             limit: 0.0,
-            value: None,
-            passed: false,
-            message: format!(
-                "{} could not be calibrated: {}",
-                row.name,
-                row.note.as_deref().unwrap_or("unknown error")
-            ),
+            finding: Finding::NotCalibrated {
+                error: row
+                    .note
+                    .clone()
+                    .unwrap_or_else(|| "unknown error".to_string()),
+            },
+            counted: None,
         }];
     }
     THRESHOLDS
@@ -433,14 +511,14 @@ mod tests {
     #[test]
     fn a_value_at_its_limit_passes_and_just_above_fails() {
         let at = limits(&[("max_e_max_syst_m", 0.3)]);
-        assert!(evaluate(&row(), &at)[0].passed);
+        assert!(evaluate(&row(), &at)[0].passed());
         let below = limits(&[("max_e_max_syst_m", 0.3 - 1e-12)]);
         let verdict = &evaluate(&row(), &below)[0];
-        assert!(!verdict.passed);
+        assert!(!verdict.passed());
         assert!(
-            verdict.message.contains("exceeds max_e_max_syst_m"),
+            verdict.to_string().contains("exceeds max_e_max_syst_m"),
             "{}",
-            verdict.message
+            verdict
         );
     }
 
@@ -454,7 +532,7 @@ mod tests {
         let verdicts = evaluate(&row(), &t);
         let passed: Vec<_> = verdicts
             .iter()
-            .map(|v| (v.threshold.unwrap_or("-"), v.passed))
+            .map(|v| (v.key().unwrap_or("-"), v.passed()))
             .collect();
         assert_eq!(
             passed,
@@ -464,11 +542,7 @@ mod tests {
                 ("min_laps_per_direction", false)
             ]
         );
-        assert!(
-            verdicts[2].message.contains("by 1"),
-            "{}",
-            verdicts[2].message
-        );
+        assert!(verdicts[2].to_string().contains("by 1"), "{}", verdicts[2]);
     }
 
     #[test]
@@ -481,7 +555,7 @@ mod tests {
         ]);
         let passed: Vec<_> = evaluate(&row(), &t)
             .iter()
-            .map(|v| (v.threshold.unwrap_or("-"), v.passed))
+            .map(|v| (v.key().unwrap_or("-"), v.passed()))
             .collect();
         assert_eq!(
             passed,
@@ -500,15 +574,20 @@ mod tests {
             ..row()
         };
         let verdicts = evaluate(&refused, &t);
-        assert!(!verdicts[0].passed && verdicts[0].message.contains("one direction only"));
-        assert!(!verdicts[3].passed && verdicts[3].message.contains("below min_share_inside_95"));
+        assert!(!verdicts[0].passed() && verdicts[0].to_string().contains("one direction only"));
+        assert!(
+            !verdicts[3].passed()
+                && verdicts[3]
+                    .to_string()
+                    .contains("below min_share_inside_95")
+        );
         // A leave-one-out threshold on a run without that figure fails.
         let no_loo = RunRow {
             e_max_syst_after_loo_m: None,
             ..row()
         };
         let loo = limits(&[("max_e_max_syst_after_loo_m", 1.0)]);
-        assert!(!evaluate(&no_loo, &loo)[0].passed);
+        assert!(!evaluate(&no_loo, &loo)[0].passed());
     }
 
     #[test]
@@ -521,7 +600,7 @@ mod tests {
         };
         let verdicts = evaluate(&failed, &Thresholds::default());
         assert_eq!(verdicts.len(), 1);
-        assert!(!verdicts[0].passed && verdicts[0].message.contains("no ccw lap"));
+        assert!(!verdicts[0].passed() && verdicts[0].to_string().contains("no ccw lap"));
     }
 }
 

@@ -70,44 +70,95 @@ impl CleanStats {
         self.duplicates + self.conflicting + self.too_late + self.glitches > 0
     }
 
-    /// A sentence per kind of problem, for warnings.
-    pub fn describe(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        let mut say = |n: u64, what: &str| {
-            if n > 0 {
-                out.push(format!("{n} encoder samples {what}"));
-            }
-        };
-        say(self.reordered, "arrived out of order and were put in order");
-        say(self.duplicates, "were duplicates and were dropped");
-        say(
-            self.conflicting,
-            "had the time of another sample but other counts and were dropped",
-        );
-        say(
-            self.too_late,
-            "arrived too late to be put in order and were dropped",
-        );
+    /// Each kind of problem, for warnings.
+    pub fn problems(&self) -> Vec<CleanProblem> {
+        let counted = [
+            (
+                self.reordered,
+                CleanProblem::Reordered as fn(u64) -> CleanProblem,
+            ),
+            (self.duplicates, CleanProblem::Duplicates),
+            (self.conflicting, CleanProblem::Conflicting),
+            (self.too_late, CleanProblem::TooLate),
+        ];
+        let mut out: Vec<CleanProblem> = counted
+            .into_iter()
+            .filter(|(n, _)| *n > 0)
+            .map(|(n, problem)| problem(n))
+            .collect();
         if self.glitches > 0 {
-            let times: Vec<String> = self
-                .first_glitches
-                .iter()
-                .map(|g| {
-                    format!(
-                        "{:.3} s ({:+}, {:+} counts)",
-                        g.time_ns as f64 * 1e-9,
-                        g.left_ticks,
-                        g.right_ticks
-                    )
-                })
-                .collect();
-            out.push(format!(
-                "{} encoder steps faster than any robot (a counter reset or a glitch) were not integrated, at {}",
-                self.glitches,
-                times.join(", ")
-            ));
+            out.push(CleanProblem::Glitches {
+                count: self.glitches,
+                first: self.first_glitches.clone(),
+            });
         }
         out
+    }
+}
+
+/// A kind of problem cleaning met, with how many samples it touched.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CleanProblem {
+    /// Samples out of order, put in order.
+    Reordered(u64),
+    /// Duplicates, dropped.
+    Duplicates(u64),
+    /// Samples with another's time but other counts, dropped.
+    Conflicting(u64),
+    /// Samples too late to be put in order, dropped.
+    TooLate(u64),
+    /// Steps faster than any robot, not integrated.
+    Glitches {
+        /// How many.
+        count: u64,
+        /// The first few.
+        first: Vec<Glitch>,
+    },
+}
+
+impl CleanProblem {
+    /// The stable code of the problem.
+    pub fn code(&self) -> &'static str {
+        match self {
+            CleanProblem::Reordered(_) => "encoders_reordered",
+            CleanProblem::Duplicates(_) => "encoder_duplicates",
+            CleanProblem::Conflicting(_) => "encoder_conflicts",
+            CleanProblem::TooLate(_) => "encoders_too_late",
+            CleanProblem::Glitches { .. } => "encoder_glitches",
+        }
+    }
+}
+
+impl std::fmt::Display for CleanProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (n, what) = match self {
+            CleanProblem::Reordered(n) => (n, "arrived out of order and were put in order"),
+            CleanProblem::Duplicates(n) => (n, "were duplicates and were dropped"),
+            CleanProblem::Conflicting(n) => (
+                n,
+                "had the time of another sample but other counts and were dropped",
+            ),
+            CleanProblem::TooLate(n) => (n, "arrived too late to be put in order and were dropped"),
+            CleanProblem::Glitches { count, first } => {
+                let times: Vec<String> = first
+                    .iter()
+                    .map(|g| {
+                        format!(
+                            "{:.3} s ({:+}, {:+} counts)",
+                            g.time_ns as f64 * 1e-9,
+                            g.left_ticks,
+                            g.right_ticks
+                        )
+                    })
+                    .collect();
+                return write!(
+                    f,
+                    "{count} encoder steps faster than any robot (a counter reset or a glitch) were not integrated, at {}",
+                    times.join(", ")
+                );
+            }
+        };
+        write!(f, "{n} encoder samples {what}")
     }
 }
 
@@ -323,9 +374,9 @@ mod tests {
         assert_eq!(stats.glitches, 1);
         assert_eq!(stats.first_glitches[0].left_ticks, 98);
         assert!(
-            stats.describe()[0].contains("not integrated"),
+            stats.problems()[0].to_string().contains("not integrated"),
             "{:?}",
-            stats.describe()
+            stats.problems()
         );
     }
 

@@ -23,6 +23,7 @@ use std::collections::VecDeque;
 use nalgebra::{Translation2, UnitComplex};
 
 use crate::{
+    diagnostics::SkipReason,
     math::{Pose2, small_sin_cos},
     odometry::OdometryParams,
     samples::EncoderSample,
@@ -121,14 +122,14 @@ pub struct LapWindow {
 }
 
 /// A stretch of motion that is not a lap.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Skipped {
     /// Start of the stretch, ns.
     pub start_time_ns: i64,
     /// End of the stretch, ns.
     pub end_time_ns: i64,
     /// Why it is not a lap.
-    pub reason: String,
+    pub reason: SkipReason,
 }
 
 /// What the segmenter found.
@@ -366,7 +367,7 @@ enum Verdict {
     },
     Prefix,
     /// Not a lap: why, and the length of the leg that did not fit, if that was it.
-    Not(String, Option<f64>),
+    Not(SkipReason, Option<f64>),
 }
 
 /// Finds laps in encoder samples, one sample at a time.
@@ -555,9 +556,8 @@ impl Segmenter {
             let end = self.candidate.back().map_or(start, Movement::end_ns);
             let reason = match (still_moving, self.judge()) {
                 (false, Verdict::Not(reason, _)) => reason,
-                (true, _) => "the recording ends while the robot moves, before the lap is complete"
-                    .to_string(),
-                _ => "the recording ends before the lap is complete".to_string(),
+                (true, _) => SkipReason::EndsInMotion,
+                _ => SkipReason::EndsEarly,
             };
             self.found.push(Found::Skipped(Skipped {
                 start_time_ns: start,
@@ -687,25 +687,20 @@ impl Segmenter {
             let expected = if i % 2 == 0 { Kind::Leg } else { Kind::Turn };
             if i >= 8 {
                 return Verdict::Not(
-                    format!(
-                        "more motion than one lap: {} legs and turns without closing the square",
-                        primitives.len()
-                    ),
+                    SkipReason::TooMuchMotion {
+                        motions: primitives.len(),
+                    },
                     None,
                 );
             }
             if p.kind != expected {
                 return Verdict::Not(
                     match expected {
-                        Kind::Leg => format!(
-                            "a turn of {:.1} deg where a leg was expected (motion {} of the lap)",
-                            p.turn_rad.to_degrees(),
-                            i + 1
-                        ),
-                        Kind::Turn => format!(
-                            "two legs without a turn between them (motion {} of the lap)",
-                            i + 1
-                        ),
+                        Kind::Leg => SkipReason::TurnForLeg {
+                            turn_deg: p.turn_rad.to_degrees(),
+                            motion: i + 1,
+                        },
+                        Kind::Turn => SkipReason::LegForTurn { motion: i + 1 },
                     },
                     None,
                 );
@@ -718,11 +713,11 @@ impl Segmenter {
                         || (p.distance_m - reference).abs() > o.leg_tolerance * reference
                     {
                         return Verdict::Not(
-                            format!(
-                                "leg {} is {:.3} m long, not about {reference:.3} m",
-                                i / 2 + 1,
-                                p.distance_m
-                            ),
+                            SkipReason::LegLength {
+                                leg: i / 2 + 1,
+                                length_m: p.distance_m,
+                                expected_m: reference,
+                            },
                             Some(p.distance_m),
                         );
                     }
@@ -733,21 +728,19 @@ impl Segmenter {
                         sign = this_sign;
                     } else if this_sign != sign {
                         return Verdict::Not(
-                            format!(
-                                "turn {} goes the other way ({:.1} deg)",
-                                i / 2 + 1,
-                                p.turn_rad.to_degrees()
-                            ),
+                            SkipReason::TurnAgainst {
+                                turn: i / 2 + 1,
+                                turn_deg: p.turn_rad.to_degrees(),
+                            },
                             None,
                         );
                     }
                     if (p.turn_rad.abs() - quarter).abs() > o.turn_tolerance_deg.to_radians() {
                         return Verdict::Not(
-                            format!(
-                                "turn {} is {:.1} deg, not about 90 deg",
-                                i / 2 + 1,
-                                p.turn_rad.to_degrees()
-                            ),
+                            SkipReason::TurnAngle {
+                                turn: i / 2 + 1,
+                                turn_deg: p.turn_rad.to_degrees(),
+                            },
                             None,
                         );
                     }
@@ -767,12 +760,7 @@ impl Segmenter {
         let side = self.side_m.unwrap_or(legs.iter().sum::<f64>() / 4.0);
         let gap = pose.translation.vector.norm();
         if gap > o.closure_tolerance * side {
-            return Verdict::Not(
-                format!(
-                    "four legs and turns that do not close: the odometry ends {gap:.3} m from the start"
-                ),
-                None,
-            );
+            return Verdict::Not(SkipReason::NotClosed { gap_m: gap }, None);
         }
         let turns: Vec<f64> = primitives
             .iter()
@@ -983,12 +971,18 @@ mod tests {
         assert_eq!(laps.len(), 1);
         assert_eq!(skipped.len(), 2, "{skipped:?}");
         assert!(
-            skipped[0].reason.contains("leg 1 is 1.000 m long"),
+            skipped[0]
+                .reason
+                .to_string()
+                .contains("leg 1 is 1.000 m long"),
             "{}",
             skipped[0].reason
         );
         assert!(
-            skipped[1].reason.contains("where a leg was expected"),
+            skipped[1]
+                .reason
+                .to_string()
+                .contains("where a leg was expected"),
             "{}",
             skipped[1].reason
         );
@@ -1003,7 +997,10 @@ mod tests {
         assert_eq!(laps.len(), 1);
         assert_eq!(skipped.len(), 1);
         assert!(
-            skipped[0].reason.contains("before the lap is complete"),
+            skipped[0]
+                .reason
+                .to_string()
+                .contains("before the lap is complete"),
             "{skipped:?}"
         );
     }
@@ -1048,7 +1045,10 @@ mod tests {
         moves.push(Rest(1.0));
         let (laps, skipped) = run(&moves);
         assert!(laps.is_empty());
-        assert!(skipped[0].reason.contains("do not close"), "{skipped:?}");
+        assert!(
+            skipped[0].reason.to_string().contains("do not close"),
+            "{skipped:?}"
+        );
     }
 
     #[test]
@@ -1061,7 +1061,7 @@ mod tests {
         let (laps, skipped) = run(&moves);
         assert!(laps.is_empty());
         assert!(
-            skipped[0].reason.contains("turn 1 is 60.0 deg"),
+            skipped[0].reason.to_string().contains("turn 1 is 60.0 deg"),
             "{skipped:?}"
         );
     }
@@ -1290,6 +1290,7 @@ mod tests {
         assert!(
             skipped[0]
                 .reason
+                .to_string()
                 .contains("a turn of -30.0 deg where a leg was expected"),
             "{skipped:?}"
         );

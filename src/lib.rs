@@ -28,6 +28,7 @@ pub mod calibrate;
 pub mod check;
 pub mod clean;
 pub mod config;
+pub mod diagnostics;
 pub mod exact;
 pub mod export;
 pub mod interrupt;

@@ -280,13 +280,15 @@ fn check(args: &CheckArgs, quiet: bool) -> Result<Outcome> {
         .collect();
     let mut stdout = std::io::stdout().lock();
     for verdict in &verdicts {
-        let mark = if verdict.passed { "pass" } else { "FAIL" };
-        writeln!(stdout, "{mark}: {}", verdict.message)?;
+        let mark = if verdict.passed() { "pass" } else { "FAIL" };
+        writeln!(stdout, "{mark}: {}", verdict)?;
     }
     if let Some(path) = &args.junit {
         write::write_file(path, umbmark::report::junit::render(&verdicts).as_bytes())?;
     }
-    let exceeded = verdicts.iter().any(|v| !v.passed && v.threshold.is_some());
+    let exceeded = verdicts
+        .iter()
+        .any(|v| !v.passed() && v.threshold.is_some());
     let unprocessed = results
         .iter()
         .any(|r| r.row.status == batch::Status::Failed);

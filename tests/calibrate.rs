@@ -5,6 +5,7 @@ mod common;
 
 use approx::assert_abs_diff_eq;
 use umbmark::{
+    diagnostics::Warning,
     math::pose2,
     simulate::{SimConfig, simulate},
     umbmark::Direction,
@@ -196,11 +197,9 @@ fn a_missing_side_length_is_estimated_from_the_legs_and_said() {
     assert!(calibration.run.square_side_estimated);
     assert_abs_diff_eq!(calibration.run.square_side_m, 3.0, epsilon = 1e-3);
     assert!(
-        calibration
-            .run
-            .warnings
-            .iter()
-            .any(|w| w.contains("square_side_m")),
+        calibration.run.warnings.iter().any(
+            |w| matches!(w, Warning::SideEstimated { side_m, .. } if (side_m - 3.0).abs() < 1e-3)
+        ),
         "{:?}",
         calibration.run.warnings
     );

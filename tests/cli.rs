@@ -23,7 +23,7 @@ fn calibrate_writes_the_report_with_the_documented_keys() {
         &std::fs::read(out.path().join("umbmark-noisy/report.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(report["schema_version"], 1);
+    assert_eq!(report["schema_version"], 2);
     for key in [
         "input",
         "robot",
@@ -395,7 +395,8 @@ fn a_stretch_that_is_not_a_lap_gives_exit_3_and_is_listed() {
     assert_eq!(report["laps"].as_array().unwrap().len(), 3);
     let skipped = report["skipped"].as_array().unwrap();
     assert_eq!(skipped.len(), 1);
-    let reason = skipped[0]["reason"].as_str().unwrap();
+    assert_eq!(skipped[0]["reason"]["code"], "ends_in_motion");
+    let reason = skipped[0]["reason"]["message"].as_str().unwrap();
     assert!(reason.contains("before the lap is complete"), "{reason}");
     // Exit 3 says why on stderr.
     let stderr = text(&output.stderr);
@@ -407,9 +408,8 @@ fn a_stretch_that_is_not_a_lap_gives_exit_3_and_is_listed() {
     assert!(skipped[0]["input"].as_str().unwrap().ends_with("cut.mcap"));
     let warnings = report["warnings"].as_array().unwrap();
     assert!(
-        warnings
-            .iter()
-            .any(|w| w.as_str().unwrap().contains("only 1 ccw lap (")),
+        warnings.iter().any(|w| w["code"] == "few_laps"
+            && w["message"].as_str().unwrap().contains("only 1 ccw lap (")),
         "{warnings:?}"
     );
 }

@@ -11,7 +11,7 @@ use std::{
 };
 
 use common::{text, umbmark};
-use umbmark::{samples::EncoderSample, simulate::SimConfig};
+use umbmark::{diagnostics::Diagnostic, samples::EncoderSample, simulate::SimConfig};
 
 /// Every file under `dir`, with its bytes.
 fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
@@ -292,12 +292,21 @@ fn out_of_order_duplicate_and_glitched_samples_are_handled_and_counted() {
         clean.reordered > 0 && clean.duplicates > 0 && clean.glitches == 1,
         "{clean:?}"
     );
-    let warnings = b.run.warnings.join("\n");
+    let codes: Vec<&str> = b.run.warnings.iter().map(Diagnostic::code).collect();
+    assert_eq!(
+        codes,
+        [
+            "encoders_reordered",
+            "encoder_duplicates",
+            "encoder_glitches"
+        ],
+        "{:?}",
+        b.run.warnings
+    );
+    let messages: Vec<String> = b.run.warnings.iter().map(ToString::to_string).collect();
     assert!(
-        warnings.contains("put in order")
-            && warnings.contains("duplicates")
-            && warnings.contains("not integrated"),
-        "{warnings}"
+        messages[0].contains("put in order") && messages[2].contains("not integrated"),
+        "{messages:?}"
     );
     assert!(b.lost_something());
 }

@@ -9,8 +9,8 @@
 use super::{CalibrateError, MeasuredLap, Recording, Result, SkippedStretch, lap_sets};
 use crate::{
     config::{self, RobotParams},
+    diagnostics::Warning,
     laps::LapOptions,
-    read,
 };
 
 /// What a run is besides its laps: its recordings, its robot and square,
@@ -28,7 +28,7 @@ pub struct Run {
     /// All skipped stretches.
     pub skipped: Vec<SkippedStretch>,
     /// What the user should know.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// The laps of a run, pooled from its recordings.
@@ -56,7 +56,7 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             })
         })
         .collect();
-    let mut warnings: Vec<String> = recordings.iter().flat_map(recording_warnings).collect();
+    let mut warnings: Vec<Warning> = recordings.iter().flat_map(recording_warnings).collect();
     warnings.extend(unsettled_laps(&recordings, &laps));
     let (square_side_m, square_side_estimated) = match robot.square_side_m {
         Some(side) => (side, false),
@@ -64,10 +64,10 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             let mut legs: Vec<f64> = laps.iter().flat_map(|l| l.window.legs_m).collect();
             legs.sort_by(f64::total_cmp);
             let side = legs.get(legs.len() / 2).copied().unwrap_or(f64::NAN);
-            warnings.push(format!(
-                "square_side_m is not given; estimated from the odometry's {} legs: {side:.4} m",
-                legs.len()
-            ));
+            warnings.push(Warning::SideEstimated {
+                legs: legs.len(),
+                side_m: side,
+            });
             (side, true)
         }
     };
@@ -88,11 +88,10 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             });
         }
         if laps_in.len() < 5 {
-            warnings.push(format!(
-                "only {} {direction} lap{} (UMBmark asks for 5 in each direction)",
-                laps_in.len(),
-                if laps_in.len() == 1 { "" } else { "s" }
-            ));
+            warnings.push(Warning::FewLaps {
+                direction,
+                count: laps_in.len(),
+            });
         }
     }
     Ok(Assembled {
@@ -129,53 +128,61 @@ fn one_robot(recordings: &[Recording]) -> Result<RobotParams> {
 }
 
 /// What reading `recording` lost or had to repair.
-fn recording_warnings(recording: &Recording) -> Vec<String> {
-    let path = recording.input.path.display();
+fn recording_warnings(recording: &Recording) -> Vec<Warning> {
+    let input = || recording.input.path.clone();
     let stats = &recording.stats;
-    let damage = read::Damage {
-        cut: stats.cut.clone(),
-        corrupt_chunks: stats.corrupt_chunks.clone(),
-    };
-    let mut warnings: Vec<String> = damage
-        .describe()
-        .into_iter()
-        .map(|problem| format!("{problem}; the laps before and after it are used"))
-        .collect();
-    for problem in recording.clean.describe() {
-        warnings.push(format!("{path}: {problem}"));
-    }
+    let mut warnings: Vec<Warning> = stats.cut.iter().cloned().map(Warning::Cut).collect();
+    warnings.extend(
+        stats
+            .corrupt_chunks
+            .iter()
+            .cloned()
+            .map(Warning::CorruptChunk),
+    );
+    warnings.extend(
+        recording
+            .clean
+            .problems()
+            .into_iter()
+            .map(|problem| Warning::Encoders {
+                input: input(),
+                problem,
+            }),
+    );
     if recording.truth_duplicates > 0 {
-        warnings.push(format!(
-            "{path}: {} ground-truth samples repeated the time of another and were dropped",
-            recording.truth_duplicates
-        ));
+        warnings.push(Warning::TruthDuplicates {
+            input: input(),
+            count: recording.truth_duplicates,
+        });
     }
     if stats.skipped_joint_states > 0 {
-        warnings.push(format!(
-            "{path}: {} JointState messages lacked a wheel joint or had name and position of different lengths, and were skipped",
-            stats.skipped_joint_states
-        ));
+        warnings.push(Warning::JointStatesSkipped {
+            input: input(),
+            count: stats.skipped_joint_states,
+        });
     }
     if stats.unresolved_transforms > 0 {
         let decode = recording.robot.decode_options();
-        warnings.push(format!(
-            "{path}: {} TF messages held no transform from {} to {}",
-            stats.unresolved_transforms, decode.tf_parent_frame, decode.tf_child_frame
-        ));
+        warnings.push(Warning::TransformsUnresolved {
+            input: input(),
+            count: stats.unresolved_transforms,
+            parent: decode.tf_parent_frame.to_string(),
+            child: decode.tf_child_frame.to_string(),
+        });
     }
     if stats.undecodable_messages > 0 {
-        warnings.push(format!(
-            "{path}: {} messages could not be decoded and were skipped; the first: {}",
-            stats.undecodable_messages,
-            stats.first_undecodable.as_deref().unwrap_or("?")
-        ));
+        warnings.push(Warning::Undecodable {
+            input: input(),
+            count: stats.undecodable_messages,
+            first: stats.first_undecodable.clone(),
+        });
     }
     warnings
 }
 
 /// A warning for each lap whose counts did not stand still before its start
 /// or after its end.
-fn unsettled_laps(recordings: &[Recording], laps: &[MeasuredLap]) -> Vec<String> {
+fn unsettled_laps(recordings: &[Recording], laps: &[MeasuredLap]) -> Vec<Warning> {
     let settle_s = |lap: &MeasuredLap| {
         recordings
             .iter()
@@ -184,24 +191,13 @@ fn unsettled_laps(recordings: &[Recording], laps: &[MeasuredLap]) -> Vec<String>
     };
     laps.iter()
         .enumerate()
-        .filter_map(|(i, lap)| {
-            let settled = lap.window.settled;
-            let sides: Vec<&str> = [
-                (!settled.start, "before its start"),
-                (!settled.end, "after its end"),
-            ]
-            .into_iter()
-            .filter_map(|(unsettled, side)| unsettled.then_some(side))
-            .collect();
-            (!sides.is_empty()).then(|| {
-                format!(
-                    "lap {} ({}): the counts did not stand still for {} s {} (a wheel dithering at rest, or the recording starting or ending in motion); the boundary is where the stillness began",
-                    i + 1,
-                    lap.source.display(),
-                    settle_s(lap),
-                    sides.join(" and ")
-                )
-            })
+        .filter(|(_, lap)| !lap.window.settled.start || !lap.window.settled.end)
+        .map(|(i, lap)| Warning::LapUnsettled {
+            lap: i + 1,
+            input: lap.source.clone(),
+            settle_s: settle_s(lap),
+            start: !lap.window.settled.start,
+            end: !lap.window.settled.end,
         })
         .collect()
 }

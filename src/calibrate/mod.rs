@@ -40,6 +40,7 @@ pub use recording::{Input, MeasuredLap, Recording, SkippedStretch, clean_options
 
 use crate::{
     config,
+    diagnostics::{SkipReason, Warning},
     exact::{ExactError, ExactOptions},
     laps::LapOptions,
     odometry::OdometryParams,
@@ -75,9 +76,9 @@ pub enum CalibrateError {
         /// How many stretches were skipped.
         skipped: usize,
         /// Why the first of them was.
-        first_skipped: Option<String>,
+        first_skipped: Option<SkipReason>,
         /// What else went wrong on the way (skipped messages, a cut file).
-        notes: Vec<String>,
+        notes: Vec<Warning>,
     },
     /// The scratch file of the laps failed.
     #[error("cannot use the temporary file that holds the laps: {0}")]
@@ -100,7 +101,7 @@ pub enum CalibrateError {
     },
 }
 
-fn skipped_note(skipped: usize, first: &Option<String>, notes: &[String]) -> String {
+fn skipped_note(skipped: usize, first: &Option<SkipReason>, notes: &[Warning]) -> String {
     let mut parts = Vec::new();
     if let Some(first) = first {
         parts.push(format!(
@@ -109,7 +110,7 @@ fn skipped_note(skipped: usize, first: &Option<String>, notes: &[String]) -> Str
             if skipped == 1 { "is" } else { "are" }
         ));
     }
-    parts.extend(notes.iter().cloned());
+    parts.extend(notes.iter().map(ToString::to_string));
     if parts.is_empty() {
         String::new()
     } else {

@@ -20,6 +20,7 @@ use super::{
 use crate::{
     clean::{CleanOptions, CleanStats, EncoderCleaner},
     config::{self, RawParams, RobotParams},
+    diagnostics::SkipReason,
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::Pose2,
     odometry::{OdometryParams, integrate},
@@ -38,12 +39,11 @@ pub struct Input {
 }
 
 /// A skipped stretch and the recording it is in.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SkippedStretch {
     /// The recording.
     pub input: PathBuf,
     /// The stretch.
-    #[serde(flatten)]
     pub stretch: Skipped,
 }
 
@@ -319,10 +319,20 @@ fn measure_lap(
     nominal: OdometryParams,
     spill: &Arc<Spill>,
 ) -> std::result::Result<MeasuredLap, Skipped> {
-    let skip = |reason: String| Skipped {
+    let direction = window.direction;
+    let skip = |reason: SkipReason| Skipped {
         start_time_ns: window.start_time_ns,
         end_time_ns: window.end_time_ns,
-        reason: format!("{} lap: {reason}", window.direction),
+        reason,
+    };
+    let no_truth = |at_end: bool| {
+        move |gap| {
+            skip(SkipReason::NoTruth {
+                direction,
+                at_end,
+                gap,
+            })
+        }
     };
     let start_in_world = truth
         .rest_pose(
@@ -330,10 +340,10 @@ fn measure_lap(
             window.start_time_ns,
             RestSide::Before,
         )
-        .map_err(|r| skip(format!("at its start, {r}")))?;
+        .map_err(no_truth(false))?;
     let end_in_world = truth
         .rest_pose(window.end_time_ns, window.rest_after_ns, RestSide::After)
-        .map_err(|r| skip(format!("at its end, {r}")))?;
+        .map_err(no_truth(true))?;
     let absolute_in_lap = start_in_world.inverse() * end_in_world;
     // Ground truth that stands still while the encoders drive a square is
     // the wrong channel, or a tracker that lost the robot.
@@ -343,9 +353,11 @@ fn measure_lap(
         .map(|s| (s.pose_in_world.translation.vector - start_in_world.translation.vector).norm())
         .fold(0.0, f64::max);
     if moved_m < 0.1 * mean_leg_m {
-        return Err(skip(format!(
-            "the ground truth hardly moves ({moved_m:.3} m at most) while the odometry drives legs of {mean_leg_m:.3} m"
-        )));
+        return Err(skip(SkipReason::TruthStill {
+            direction,
+            moved_m,
+            leg_m: mean_leg_m,
+        }));
     }
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
@@ -353,9 +365,12 @@ fn measure_lap(
         .between(window.start_time_ns, window.end_time_ns)
         .copied()
         .collect();
-    let data = spill
-        .put(&window.encoders, &truth_path)
-        .map_err(|e| skip(format!("cannot keep its samples: {e}")))?;
+    let data = spill.put(&window.encoders, &truth_path).map_err(|e| {
+        skip(SkipReason::NotKept {
+            direction,
+            error: e.to_string(),
+        })
+    })?;
     let mut window = window;
     window.encoders = Vec::new();
     Ok(MeasuredLap {

@@ -8,6 +8,7 @@
 use std::collections::VecDeque;
 
 use crate::{
+    diagnostics::TruthGap,
     math::{Pose2, heading_rad, pose2},
     samples::PoseSample,
 };
@@ -77,7 +78,7 @@ impl GroundTruthTrack {
         from_ns: i64,
         to_ns: i64,
         side: RestSide,
-    ) -> std::result::Result<Pose2, String> {
+    ) -> Result<Pose2, TruthGap> {
         let first = self.samples.partition_point(|s| s.time_ns < from_ns);
         let after = self.samples.partition_point(|s| s.time_ns <= to_ns);
         if first < after {
@@ -94,27 +95,23 @@ impl GroundTruthTrack {
                 let sample = after
                     .checked_sub(1)
                     .and_then(|i| self.samples.get(i))
-                    .ok_or_else(|| "the ground truth starts after it".to_string())?;
+                    .ok_or(TruthGap::StartsAfter)?;
                 self.within_gap(sample, to_ns)
             }
             RestSide::After => {
-                let sample = self
-                    .samples
-                    .get(first)
-                    .ok_or_else(|| "the ground truth ends before it".to_string())?;
+                let sample = self.samples.get(first).ok_or(TruthGap::EndsBefore)?;
                 self.within_gap(sample, from_ns)
             }
         }
     }
 
-    fn within_gap(&self, sample: &PoseSample, time_ns: i64) -> std::result::Result<Pose2, String> {
+    fn within_gap(&self, sample: &PoseSample, time_ns: i64) -> Result<Pose2, TruthGap> {
         let gap_ns = (sample.time_ns - time_ns).abs();
         if gap_ns > self.max_gap_ns {
-            return Err(format!(
-                "the nearest ground truth is {:.3} s away (limit {:.3} s)",
-                gap_ns as f64 * 1e-9,
-                self.max_gap_ns as f64 * 1e-9
-            ));
+            return Err(TruthGap::TooFar {
+                gap_s: gap_ns as f64 * 1e-9,
+                limit_s: self.max_gap_ns as f64 * 1e-9,
+            });
         }
         Ok(sample.pose_in_world)
     }

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use crate::{
     calibrate::{Calibration, ExactCalibration, SkippedStretch},
     config::{RobotParams, Ros2Params},
+    diagnostics::{Diagnostic, Notice},
     exact::{ExactError, WheelErrors},
     laps::Settled,
     umbmark::{
@@ -18,7 +19,9 @@ use crate::{
 };
 
 /// Version of the report's layout; raised when keys change meaning.
-pub const SCHEMA_VERSION: u32 = 1;
+/// Version 2: warnings and the reasons of skipped stretches are objects
+/// with a `code` and a `message` (they were strings).
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// The report of one run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -32,7 +35,7 @@ pub struct Report {
     /// The laps, by recording then start time.
     pub laps: Vec<LapReport>,
     /// Stretches of motion that are not laps.
-    pub skipped: Vec<SkippedStretch>,
+    pub skipped: Vec<SkippedReport>,
     /// The UMBmark figures (bump-free laps).
     pub umbmark: UmbmarkReport,
     /// The corrected parameters.
@@ -52,7 +55,31 @@ pub struct Report {
     #[serde(default)]
     pub random_error: Option<NoiseReport>,
     /// Things the user should know.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Notice>,
+}
+
+/// A stretch of motion that is not a lap, and why.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SkippedReport {
+    /// The recording.
+    pub input: PathBuf,
+    /// Start of the stretch, ns.
+    pub start_time_ns: i64,
+    /// End of the stretch, ns.
+    pub end_time_ns: i64,
+    /// Why it is not a lap.
+    pub reason: Notice,
+}
+
+impl SkippedReport {
+    fn of(skipped: &SkippedStretch) -> Self {
+        Self {
+            input: skipped.input.clone(),
+            start_time_ns: skipped.stretch.start_time_ns,
+            end_time_ns: skipped.stretch.end_time_ns,
+            reason: skipped.stretch.reason.notice(),
+        }
+    }
 }
 
 /// The robot's nominal parameters as used.
@@ -323,7 +350,12 @@ impl Report {
                     spread: calibrated.noise.and_then(|n| n.spread),
                 })
                 .collect(),
-            skipped: calibration.run.skipped.clone(),
+            skipped: calibration
+                .run
+                .skipped
+                .iter()
+                .map(SkippedReport::of)
+                .collect(),
             umbmark: UmbmarkReport {
                 cw: f.cw,
                 ccw: f.ccw,
@@ -358,7 +390,12 @@ impl Report {
                 laps: fit.laps,
                 share_inside_95: fit.share_inside_95,
             }),
-            warnings: calibration.run.warnings.clone(),
+            warnings: calibration
+                .run
+                .warnings
+                .iter()
+                .map(Diagnostic::notice)
+                .collect(),
         }
     }
 
@@ -367,5 +404,39 @@ impl Report {
         let mut text = serde_json::to_string_pretty(self).expect("reports serialise");
         text.push('\n');
         text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reports_of_schema_version_1_read_with_their_messages_uncoded() {
+        let text = include_str!("../../fixtures/reports/report-v1.json");
+        let report: Report = serde_json::from_str(text).expect("a version 1 report reads");
+        assert_eq!(report.schema_version, 1);
+        assert_eq!(report.warnings.len(), 2);
+        assert!(report.warnings.iter().all(|w| w.code == Notice::UNCODED));
+        assert!(report.warnings[1].message.starts_with("only 4 ccw laps"));
+        assert_eq!(report.skipped.len(), 1);
+        assert_eq!(report.skipped[0].reason.code, Notice::UNCODED);
+        assert!(
+            report.skipped[0]
+                .reason
+                .message
+                .contains("ends while the robot moves")
+        );
+    }
+
+    #[test]
+    fn notices_are_written_with_their_code_and_message() {
+        let notice = Notice {
+            code: "few_laps".into(),
+            message: "only 4 ccw laps".into(),
+        };
+        let text = serde_json::to_string(&notice).unwrap();
+        assert_eq!(text, r#"{"code":"few_laps","message":"only 4 ccw laps"}"#);
+        assert_eq!(serde_json::from_str::<Notice>(&text).unwrap(), notice);
     }
 }

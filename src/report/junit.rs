@@ -12,8 +12,9 @@ pub fn render(verdicts: &[Verdict]) -> String {
     let mut suite = TestSuite::new("umbmark check");
     for verdict in verdicts {
         // A run that could not be calibrated is one error case.
-        let name = verdict.threshold.unwrap_or("calibrate");
-        let status = if verdict.passed {
+        let name = verdict.key().unwrap_or("calibrate");
+        let message = verdict.to_string();
+        let status = if verdict.passed() {
             TestCaseStatus::success()
         } else {
             let kind = match verdict.threshold {
@@ -21,13 +22,13 @@ pub fn render(verdicts: &[Verdict]) -> String {
                 Some(_) => NonSuccessKind::Failure,
             };
             let mut status = TestCaseStatus::non_success(kind);
-            status.set_message(verdict.message.as_str());
+            status.set_message(message.as_str());
             status.set_type(name);
             status
         };
         let mut case = TestCase::new(name, status);
         case.set_classname(verdict.run.as_str());
-        case.set_system_out(verdict.message.as_str());
+        case.set_system_out(message.as_str());
         suite.add_test_case(case);
     }
     let mut report = Report::new("umbmark");
@@ -38,18 +39,22 @@ pub fn render(verdicts: &[Verdict]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::check::Finding;
 
     #[test]
     fn failures_carry_the_message() {
-        let verdict = |passed| Verdict {
+        let verdict = |value| Verdict {
             run: "r1".into(),
-            threshold: Some("max_e_max_syst_m"),
+            threshold: crate::check::threshold("max_e_max_syst_m"),
             limit: 0.1,
-            value: Some(0.2),
-            passed,
-            message: "r1: E_max,syst (m) = 0.2 exceeds max_e_max_syst_m = 0.1 by 0.1".into(),
+            finding: if value <= 0.1 {
+                Finding::Within { value }
+            } else {
+                Finding::Beyond { value }
+            },
+            counted: None,
         };
-        let xml = render(&[verdict(true), verdict(false)]);
+        let xml = render(&[verdict(0.05), verdict(0.2)]);
         assert!(
             xml.contains(r#"tests="2""#) && xml.contains(r#"failures="1""#),
             "{xml}"

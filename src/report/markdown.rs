@@ -288,9 +288,9 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
                 out,
                 "| {} | {:.2} | {:.2} | {} |",
                 s.input.display(),
-                (s.stretch.start_time_ns - t0) as f64 * 1e-9,
-                (s.stretch.end_time_ns - t0) as f64 * 1e-9,
-                s.stretch.reason
+                (s.start_time_ns - t0) as f64 * 1e-9,
+                (s.end_time_ns - t0) as f64 * 1e-9,
+                s.reason
             )?;
         }
         writeln!(out)?;

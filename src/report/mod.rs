@@ -123,6 +123,6 @@ pub fn diagnostics(calibration: &Calibration) -> Vec<String> {
             first.stretch.reason
         ));
     }
-    lines.extend(calibration.run.warnings.iter().cloned());
+    lines.extend(calibration.run.warnings.iter().map(ToString::to_string));
     lines
 }

@@ -10,8 +10,9 @@ changed nothing a user sees.
 write-back), runs `check` with thresholds and JUnit, `info --json` and
 `correct`, and keeps their files, standard output, standard error and exit
 codes under OUTDIR. `compare` reports every file that differs. JSON reports
-are compared with `schema_version` left out and warnings taken by their
-message (a warning may be a string or an object with a `message`); MCAP
+are compared with `schema_version` left out and warnings and the reasons
+of skipped stretches taken by their message (a string, or an object with a
+`code` and a `message`); MCAP
 files record by record, with the report attachment and the calibration
 metadata compared as JSON the same way.
 
@@ -78,7 +79,8 @@ def run(binary, outdir):
 
 
 def normalised(value):
-    """A report's JSON with schema_version left out and warnings by message."""
+    """A report's JSON with schema_version left out, and warnings and skip
+    reasons by their message."""
     if isinstance(value, dict):
         out = {}
         for key, item in value.items():
@@ -86,6 +88,8 @@ def normalised(value):
                 continue
             if key == "warnings" and isinstance(item, list):
                 item = [w["message"] if isinstance(w, dict) else w for w in item]
+            if key == "reason" and isinstance(item, dict) and "message" in item:
+                item = item["message"]
             out[key] = normalised(item)
         return out
     if isinstance(value, list):
