@@ -298,7 +298,9 @@ fn out_of_order_duplicate_and_glitched_samples_are_handled_and_counted() {
         [
             "encoders_reordered",
             "encoder_duplicates",
-            "encoder_glitches"
+            "encoder_glitches",
+            "few_laps",
+            "few_laps"
         ],
         "{:?}",
         b.run.warnings
