@@ -16,8 +16,8 @@ use std::{
 };
 
 use umbmark::{
+    output,
     simulate::{SimConfig, simulate},
-    write,
 };
 
 fn data_dir() -> PathBuf {
@@ -54,7 +54,7 @@ fn long_recording(name: &str, laps: usize) -> PathBuf {
         };
         eprintln!("generating {} ({laps} laps at 1 kHz)...", path.display());
         let simulation = simulate(&config).unwrap();
-        write::write_simulation(&simulation, &path).unwrap();
+        simulation.write(&path).unwrap();
     }
     path
 }
@@ -83,9 +83,9 @@ fn heavy_recording(segregated: bool) -> PathBuf {
     })
     .unwrap();
     let plain = data_dir().join(format!("{name}-plain.mcap"));
-    write::write_simulation(&simulation, &plain).unwrap();
+    simulation.write(&plain).unwrap();
     let file = std::fs::File::create(&path).unwrap();
-    let mut out = write::mcap_options().create(BufWriter::new(file)).unwrap();
+    let mut out = output::mcap_options().create(BufWriter::new(file)).unwrap();
     let image_schema = out.add_schema("Image", "jsonschema", b"{}").unwrap();
     let camera = out
         .add_channel(
@@ -172,7 +172,7 @@ fn heavy_recording(segregated: bool) -> PathBuf {
         .unwrap();
     }
     flush_images(&mut out, &mut pending_images, &mut image);
-    for record in umbmark::read::summarize(&plain).unwrap().metadata {
+    for record in umbmark::input::summarize(&plain).unwrap().metadata {
         out.write_metadata(&mcap::records::Metadata {
             name: record.0,
             metadata: record.1,
@@ -202,7 +202,7 @@ fn bare_read(path: &Path) -> Duration {
 fn bare_copy(path: &Path) -> Duration {
     let out = data_dir().join("copy.mcap");
     let started = Instant::now();
-    let mut writer = write::mcap_options()
+    let mut writer = output::mcap_options()
         .create(BufWriter::with_capacity(
             1 << 20,
             std::fs::File::create(&out).unwrap(),

@@ -12,12 +12,11 @@
 
 use nalgebra::Vector2;
 use umbmark::{
+    calibrate::umbmark::{Direction, DirectionFigures},
+    calibrate::uncertainty::CHI2_2DOF_95,
     calibrate::{self, CalibrateOptions, Calibration, Input},
     odometry::position_block,
     simulate::{SimConfig, simulate},
-    umbmark::{Direction, DirectionFigures},
-    uncertainty::CHI2_2DOF_95,
-    write,
 };
 
 fn main() {
@@ -43,7 +42,7 @@ fn main() {
         };
         let simulation = simulate(&config).expect("valid config");
         let path = dir.path().join(format!("run-{seed}.mcap"));
-        write::write_simulation(&simulation, &path).expect("written");
+        simulation.write(&path).expect("written");
         let calibration = calibrate::calibrate(
             &[Input { path, bumps: false }],
             &CalibrateOptions::default(),

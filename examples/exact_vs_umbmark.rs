@@ -12,7 +12,6 @@ use umbmark::{
     calibrate::{self, CalibrateOptions, Calibration, Input},
     odometry::OdometryParams,
     simulate::{SimConfig, simulate},
-    write,
 };
 
 fn config(noise: &str, e_s: f64, seed: u64) -> SimConfig {
@@ -58,7 +57,7 @@ fn main() {
     let run = |seed: u64| {
         let simulation = simulate(&config(noise, e_s, seed)).expect("valid config");
         let path = dir.path().join(format!("{seed}.mcap"));
-        write::write_simulation(&simulation, &path).expect("written");
+        simulation.write(&path).expect("written");
         calibrate::calibrate(
             &[Input { path, bumps: false }],
             &CalibrateOptions::default(),

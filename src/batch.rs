@@ -17,12 +17,11 @@ use std::{
 use rayon::prelude::*;
 
 use crate::{
+    calibrate::umbmark::Direction,
     calibrate::{self, CalibrateOptions, Calibration, Input},
-    export::{self, ExportOptions},
-    read,
+    input, output,
+    output::annotated::ExportOptions,
     report::{self, json::Report, plots},
-    umbmark::Direction,
-    write,
 };
 
 /// One calibration: its name (the output folder) and recordings.
@@ -111,11 +110,11 @@ pub struct RunResult {
 }
 
 /// Plans the runs of a batch: the recordings found among `paths` (see
-/// [`read::find_recordings`]), each its own run named after its stem, or
+/// [`input::find_recordings`]), each its own run named after its stem, or
 /// all in one run named `group`. Bump recordings join every run.
-pub fn plan(paths: &[PathBuf], bumps: &[PathBuf], group: Option<&str>) -> read::Result<Vec<Run>> {
-    let recordings = read::find_recordings(paths)?;
-    let bumps: Vec<Input> = read::find_recordings(bumps)?
+pub fn plan(paths: &[PathBuf], bumps: &[PathBuf], group: Option<&str>) -> input::Result<Vec<Run>> {
+    let recordings = input::find_recordings(paths)?;
+    let bumps: Vec<Input> = input::find_recordings(bumps)?
         .into_iter()
         .map(|path| Input { path, bumps: true })
         .collect();
@@ -170,7 +169,7 @@ fn write_outputs(
     calibration: &Calibration,
     folder: &Path,
     options: &BatchOptions,
-) -> write::OutputResult<(PathBuf, Vec<PathBuf>)> {
+) -> output::OutputResult<(PathBuf, Vec<PathBuf>)> {
     let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
     let report = Report::new(calibration);
     let json = report.to_json();
@@ -195,7 +194,7 @@ fn write_outputs(
     for (name, svg) in figures {
         files.push((
             name,
-            svg.map_err(|reason| write::OutputError::Render {
+            svg.map_err(|reason| output::OutputError::Render {
                 figure: name.to_string(),
                 reason,
             })?
@@ -203,13 +202,13 @@ fn write_outputs(
         ));
     }
     for (name, _) in &files {
-        write::refuse_input(&folder.join(name), &inputs)?;
+        output::refuse_input(&folder.join(name), &inputs)?;
     }
     let mut copies = Vec::new();
     if !options.report_only {
         for recording in &calibration.run.recordings {
-            let destination = export::output_path(folder, &recording.input.path);
-            copies.push(export::write_calibrated(
+            let destination = output::annotated::output_path(folder, &recording.input.path);
+            copies.push(output::annotated::write_calibrated(
                 calibration,
                 recording,
                 &destination,
@@ -220,7 +219,7 @@ fn write_outputs(
         }
     }
     for (name, bytes) in &files {
-        write::write_file(&folder.join(name), bytes)?;
+        output::write_file(&folder.join(name), bytes)?;
     }
     Ok((folder.join("report.json"), copies))
 }
@@ -328,15 +327,15 @@ pub fn run_all(
 }
 
 /// Writes `summary.json` and `summary.md` of a batch into the output folder.
-pub fn write_summary(results: &[RunResult], out: &Path) -> write::Result<()> {
+pub fn write_summary(results: &[RunResult], out: &Path) -> output::Result<()> {
     let rows: Vec<&RunRow> = results.iter().map(|r| &r.row).collect();
     let json = serde_json::json!({ "schema_version": 1, "runs": rows });
     let mut text = serde_json::to_string_pretty(&json).expect("rows serialise");
     text.push('\n');
-    write::write_file(&out.join("summary.json"), text.as_bytes())?;
+    output::write_file(&out.join("summary.json"), text.as_bytes())?;
     let mut md = Vec::new();
     render_summary_markdown(&rows, &mut md).expect("writing to a Vec");
-    write::write_file(&out.join("summary.md"), &md)?;
+    output::write_file(&out.join("summary.md"), &md)?;
     Ok(())
 }
 

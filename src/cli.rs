@@ -10,8 +10,8 @@ use umbmark::{
     batch::BatchOptions,
     calibrate::CalibrateOptions,
     check::{THRESHOLDS, Thresholds},
-    export::ExportOptions,
-    read::SelectOptions,
+    input::SelectOptions,
+    output::annotated::ExportOptions,
     simulate::{PARAMETERS, ParameterKind, SimConfig},
 };
 

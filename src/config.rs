@@ -309,9 +309,9 @@ impl RawParams {
 
 impl RobotParams {
     /// What reading needs of these parameters (ROS 2 joints and frames).
-    pub fn decode_options(&self) -> crate::read::DecodeOptions {
-        let defaults = crate::read::DecodeOptions::default();
-        crate::read::DecodeOptions {
+    pub fn decode_options(&self) -> crate::input::DecodeOptions {
+        let defaults = crate::input::DecodeOptions::default();
+        crate::input::DecodeOptions {
             left_joint: self.ros2.left_joint.clone(),
             right_joint: self.ros2.right_joint.clone(),
             tf_parent_frame: self

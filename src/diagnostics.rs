@@ -7,7 +7,7 @@
 
 use std::{fmt, path::PathBuf};
 
-use crate::{clean::CleanProblem, read::Cut, umbmark::Direction};
+use crate::{calibrate::umbmark::Direction, input::Cut, input::clean::CleanProblem};
 
 /// A diagnostic: a stable code, and a message from its `Display`.
 pub trait Diagnostic: fmt::Display {
@@ -421,7 +421,7 @@ impl fmt::Display for SkipReason {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clean::CleanProblem;
+    use crate::input::clean::CleanProblem;
 
     /// One of every warning and skip reason.
     fn every_notice() -> Vec<Notice> {

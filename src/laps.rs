@@ -23,11 +23,11 @@ use std::collections::VecDeque;
 use nalgebra::{Translation2, UnitComplex};
 
 use crate::{
+    calibrate::umbmark::Direction,
     diagnostics::SkipReason,
     math::{Pose2, small_sin_cos},
     odometry::OdometryParams,
     samples::EncoderSample,
-    umbmark::Direction,
 };
 
 /// Tolerances of the segmentation.

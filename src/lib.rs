@@ -13,7 +13,7 @@
 //! recordings with known truth.
 //!
 //! ```
-//! use umbmark::umbmark::{Figures, ReturnError};
+//! use umbmark::calibrate::umbmark::{Figures, ReturnError};
 //!
 //! // Centres of gravity of the first test vector (L = 4 m, b = 0.34 m).
 //! let at = |x_m, y_m| ReturnError { x_m, y_m, theta_rad: 0.0 };
@@ -26,22 +26,17 @@
 pub mod batch;
 pub mod calibrate;
 pub mod check;
-pub mod clean;
 pub mod config;
 pub mod diagnostics;
-pub mod exact;
-pub mod export;
+pub mod input;
 pub mod interrupt;
 pub mod laps;
 pub mod math;
 pub mod odometry;
-pub mod read;
+pub mod output;
 pub mod report;
 pub mod samples;
 pub mod simulate;
-pub mod umbmark;
-pub mod uncertainty;
-pub mod write;
 
 /// Transport types generated from `schemas/` (protobuf). Converted to
 /// [`samples`] types at the edge, in `read` and `write`.

@@ -15,10 +15,10 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use umbmark::{
     batch::{self, BatchOptions},
     check::Thresholds,
-    export::{self, ExportOptions},
-    read::{self, Role, SelectOptions},
+    input::{self, Role, SelectOptions},
+    output::{self, annotated::ExportOptions},
     report::json::Report,
-    simulate, write,
+    simulate,
 };
 
 /// How a command ended.
@@ -107,7 +107,7 @@ fn simulate(args: &SimulateArgs) -> Result<Outcome> {
         .apply(&mut config)
         .map_err(anyhow::Error::msg)?;
     let simulation = simulate::simulate(&config).map_err(anyhow::Error::msg)?;
-    write::write_simulation(&simulation, &args.out)?;
+    simulation.write(&args.out)?;
     let truth = serde_json::json!({
         "output": args.out,
         "truth": simulation.truth,
@@ -128,12 +128,12 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
     // no recording keeps its entry, with the error.
     let mut recordings: Vec<(
         PathBuf,
-        std::result::Result<read::RecordingSummary, read::ReadError>,
+        std::result::Result<input::RecordingSummary, input::ReadError>,
     )> = Vec::new();
     for path in &args.files {
-        match read::find_recordings(std::slice::from_ref(path)) {
+        match input::find_recordings(std::slice::from_ref(path)) {
             Ok(found) => recordings.extend(found.into_iter().map(|p| {
-                let summary = read::summarize(&p);
+                let summary = input::summarize(&p);
                 (p, summary)
             })),
             Err(error) => recordings.push((path.clone(), Err(error))),
@@ -159,23 +159,24 @@ fn info(args: &InfoArgs) -> Result<Outcome> {
         {
             outcome = Outcome::Partial;
         }
-        let encoders = read::select_role(
+        let encoders = input::select_role(
             &summary,
             Role::WheelEncoder,
             select.encoders_topic.as_deref(),
         );
-        let truth = read::select_role(
+        let truth = input::select_role(
             &summary,
             Role::GroundTruth,
             select.ground_truth_topic.as_deref(),
         );
         if args.json {
-            let topic = |choice: &std::result::Result<read::SelectedChannel, read::ReadError>| {
+            let topic = |choice: &std::result::Result<input::SelectedChannel, input::ReadError>| {
                 choice.as_ref().ok().map(|c| c.topic.clone())
             };
-            let reason = |choice: &std::result::Result<read::SelectedChannel, read::ReadError>| {
-                choice.as_ref().err().map(|e| e.to_string())
-            };
+            let reason = |choice: &std::result::Result<
+                input::SelectedChannel,
+                input::ReadError,
+            >| { choice.as_ref().err().map(|e| e.to_string()) };
             json.push(serde_json::json!({
                 "path": path,
                 "summary": summary,
@@ -284,7 +285,7 @@ fn check(args: &CheckArgs, quiet: bool) -> Result<Outcome> {
         writeln!(stdout, "{mark}: {}", verdict)?;
     }
     if let Some(path) = &args.junit {
-        write::write_file(path, umbmark::report::junit::render(&verdicts).as_bytes())?;
+        output::write_file(path, umbmark::report::junit::render(&verdicts).as_bytes())?;
     }
     let exceeded = verdicts
         .iter()
@@ -325,16 +326,16 @@ fn correct(args: &CorrectArgs) -> Result<Outcome> {
     let select = SelectOptions::from(&args.topics);
     // Inputs are planned as `calibrate` plans them: folders searched for
     // recordings, a rosbag2 folder one recording.
-    let inputs = read::find_recordings(&args.inputs)?;
+    let inputs = input::find_recordings(&args.inputs)?;
     let mut all_inputs = inputs.clone();
     all_inputs.push(args.calibration.clone());
     let stems = batch::run_names(&inputs);
-    let results: Vec<Result<(PathBuf, read::Damage)>> = inputs
+    let results: Vec<Result<(PathBuf, input::Damage)>> = inputs
         .par_iter()
         .zip(&stems)
         .map(|(input, stem)| {
-            let destination = export::output_path(&args.out.join(stem), input);
-            export::write_corrected(
+            let destination = output::annotated::output_path(&args.out.join(stem), input);
+            output::annotated::write_corrected(
                 input,
                 &robot,
                 &correction,

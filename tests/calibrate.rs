@@ -5,11 +5,10 @@ mod common;
 
 use approx::assert_abs_diff_eq;
 use umbmark::{
+    calibrate::umbmark::Direction,
     diagnostics::Warning,
     math::pose2,
     simulate::{SimConfig, simulate},
-    umbmark::Direction,
-    write,
 };
 
 fn directions(calibration: &umbmark::calibrate::Calibration) -> Vec<Direction> {
@@ -122,7 +121,7 @@ fn results_do_not_depend_on_the_world_frame() {
         sample.pose_in_world = world_from_old * sample.pose_in_world;
     }
     let moved_path = dir.path().join("moved.mcap");
-    write::write_simulation(&moved, &moved_path).unwrap();
+    moved.write(&moved_path).unwrap();
     let calibration = common::calibrate(&moved_path);
     assert_eq!(calibration.laps.len(), reference.laps.len());
     for (a, b) in reference.laps.iter().zip(&calibration.laps) {
@@ -192,7 +191,7 @@ fn a_missing_side_length_is_estimated_from_the_legs_and_said() {
     .unwrap();
     simulation.robot.square_side_m = None;
     let path = dir.path().join("no-side.mcap");
-    write::write_simulation(&simulation, &path).unwrap();
+    simulation.write(&path).unwrap();
     let calibration = common::calibrate(&path);
     assert!(calibration.run.square_side_estimated);
     assert_abs_diff_eq!(calibration.run.square_side_m, 3.0, epsilon = 1e-3);

@@ -368,7 +368,7 @@ fn write_cut(
     simulation.encoders.retain(|s| s.time_ns <= cut);
     simulation.ground_truth.retain(|s| s.time_ns <= cut);
     let path = dir.join(name);
-    umbmark::write::write_simulation(&simulation, &path).unwrap();
+    simulation.write(&path).unwrap();
     path
 }
 

@@ -99,7 +99,7 @@ fn run_and_check(input: &Path, out: &Path) -> (i32, String) {
             path.display()
         );
         if name.ends_with(".mcap") {
-            umbmark::read::summarize(&path)
+            umbmark::input::summarize(&path)
                 .unwrap_or_else(|e| panic!("{} unreadable: {e}", path.display()));
         }
     }
@@ -274,7 +274,7 @@ fn out_of_order_duplicate_and_glitched_samples_are_handled_and_counted() {
         sample.left_ticks -= 1_000_000;
     }
     let messy_path = dir.path().join("messy.mcap");
-    umbmark::write::write_simulation(&messy, &messy_path).unwrap(); // keeps the list order
+    messy.write(&messy_path).unwrap(); // keeps the list order
     let (a, b) = (
         common::calibrate(&clean_path),
         common::calibrate(&messy_path),
@@ -326,7 +326,7 @@ fn ground_truth_that_never_moves_is_not_a_lap() {
         sample.pose_in_world = first;
     }
     let path = dir.path().join("frozen.mcap");
-    umbmark::write::write_simulation(&simulation, &path).unwrap();
+    simulation.write(&path).unwrap();
     let output = umbmark(&[
         "calibrate",
         path.to_str().unwrap(),

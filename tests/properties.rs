@@ -7,12 +7,12 @@ mod common;
 
 use proptest::prelude::*;
 use umbmark::{
-    clean::{CleanOptions, EncoderCleaner},
+    calibrate::umbmark::Correction,
+    calibrate::umbmark::return_error,
+    input::clean::{CleanOptions, EncoderCleaner},
     math::{heading_rad, pose2},
     samples::EncoderSample,
     simulate::SimConfig,
-    umbmark::Correction,
-    umbmark::return_error,
 };
 
 proptest! {
@@ -119,10 +119,10 @@ proptest! {
         ),
     ) {
         use umbmark::{
-            exact::{self, ExactOptions, LapTrack, WheelErrors},
+            calibrate::exact::{self, ExactOptions, LapTrack, WheelErrors},
             odometry::{OdometryParams, integrate_uncertain},
-            umbmark::{Direction, ReturnError},
-            uncertainty::{LapScatter, fit_wheel_noise},
+            calibrate::umbmark::{Direction, ReturnError},
+            calibrate::uncertainty::{LapScatter, fit_wheel_noise},
         };
         let robot = SimConfig::default();
         let robot = umbmark::simulate::simulate(&SimConfig { laps: "cw".into(), ..robot })

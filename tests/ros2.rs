@@ -9,7 +9,7 @@ use approx::assert_abs_diff_eq;
 use common::{text, umbmark};
 use umbmark::{
     calibrate::{self, CalibrateOptions, Input},
-    read,
+    input,
 };
 
 const BAGS: [&str; 3] = [
@@ -83,7 +83,7 @@ fn every_ground_truth_kind_gives_the_protobuf_calibration() {
 
 #[test]
 fn a_rosbag2_folder_reads_its_files_in_order_as_one_recording() {
-    let summary = read::summarize(&common::fixture("ros2/short-pose-stamped")).unwrap();
+    let summary = input::summarize(&common::fixture("ros2/short-pose-stamped")).unwrap();
     assert_eq!(summary.files.len(), 2);
     let bag = summary.bag.as_ref().expect("metadata.yaml read");
     assert_eq!(bag.storage_identifier, "mcap");
@@ -152,7 +152,7 @@ fn info_calibrate_check_and_correct_work_on_ros2_inputs() {
     let written = dir
         .path()
         .join("short-pose-stamped/short-pose-stamped.umbmark.mcap");
-    let summary = read::summarize(&written).unwrap();
+    let summary = input::summarize(&written).unwrap();
     let topic = |name: &str| summary.channels.iter().find(|c| c.topic == name).cloned();
     let joints = topic("/joint_states").unwrap().message_count;
     for name in ["/umbmark/odom", "/umbmark/odom_raw"] {
@@ -188,7 +188,7 @@ fn info_calibrate_check_and_correct_work_on_ros2_inputs() {
     let copy = dir
         .path()
         .join("corrected/short-odometry/short-odometry.umbmark.mcap");
-    let summary = read::summarize(&copy).unwrap();
+    let summary = input::summarize(&copy).unwrap();
     assert!(summary.channels.iter().any(|c| c.topic == "/umbmark/odom"));
 }
 

@@ -8,10 +8,10 @@ use common::umbmark;
 
 use std::{collections::BTreeMap, path::Path};
 
-use umbmark::read;
+use umbmark::input;
 
 fn topics(path: &Path) -> BTreeMap<String, u64> {
-    read::summarize(path)
+    input::summarize(path)
         .unwrap()
         .channels
         .into_iter()
@@ -54,7 +54,7 @@ fn calibrate_writes_the_input_plus_the_new_channels_byte_identically_each_time()
     assert_eq!(written["/umbmark/odometry/corrected"], encoders);
     assert_eq!(written["/umbmark/laps"], 11); // ten laps and the centres of gravity
     assert_eq!(written["/umbmark/calibration"], 1);
-    let summary = read::summarize(&outputs[0]).unwrap();
+    let summary = input::summarize(&outputs[0]).unwrap();
     assert!(summary.metadata_record("umbmark.calibration").is_some());
     assert!(summary.metadata_record("umbmark.robot").is_some());
     assert_eq!(summary.attachments[0].name, "umbmark-report.json");
@@ -84,7 +84,7 @@ fn the_odometry_rate_is_capped_but_every_lap_start_and_end_is_kept() {
     assert_eq!(output.status.code(), Some(0));
     let written = out.join("umbmark-clean/umbmark-clean.umbmark.mcap");
     let count = topics(&written)["/umbmark/odometry/raw"];
-    let summary = read::summarize(&fixture).unwrap();
+    let summary = input::summarize(&fixture).unwrap();
     let span_s = (summary.end_time_ns.unwrap() - summary.start_time_ns.unwrap()) as f64 * 1e-9;
     // 5 Hz over the span, plus the 20 lap starts and ends.
     assert!(
@@ -233,9 +233,9 @@ fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
         .expect("a 3D panel")
         .1;
     for topic in [
-        umbmark::export::LAPS_TOPIC,
-        umbmark::export::RAW_ODOMETRY_TOPIC,
-        umbmark::export::CORRECTED_ODOMETRY_TOPIC,
+        umbmark::output::annotated::LAPS_TOPIC,
+        umbmark::output::annotated::RAW_ODOMETRY_TOPIC,
+        umbmark::output::annotated::CORRECTED_ODOMETRY_TOPIC,
     ] {
         assert_eq!(three_d["topics"][topic]["visible"], true, "{topic}");
     }
@@ -251,8 +251,8 @@ fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
         })
         .collect();
     for topic in [
-        umbmark::export::RAW_ODOMETRY_TOPIC,
-        umbmark::export::CORRECTED_ODOMETRY_TOPIC,
+        umbmark::output::annotated::RAW_ODOMETRY_TOPIC,
+        umbmark::output::annotated::CORRECTED_ODOMETRY_TOPIC,
     ] {
         assert!(
             plotted
@@ -266,7 +266,10 @@ fn the_foxglove_layout_shows_the_channels_umbmark_writes() {
         .find(|(id, _)| id.starts_with("RawMessages!"))
         .expect("a Raw Messages panel")
         .1;
-    assert_eq!(raw["topicPath"], umbmark::export::CALIBRATION_TOPIC);
+    assert_eq!(
+        raw["topicPath"],
+        umbmark::output::annotated::CALIBRATION_TOPIC
+    );
 }
 
 /// The written odometry is re-anchored at each lap's rest-to-rest start, so
@@ -315,17 +318,17 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
         common::text(&output.stderr)
     );
     let written = out.join("run/run.umbmark.mcap");
-    let summary = read::quick_summary(&written).unwrap();
-    let selection = read::select_channels(
+    let summary = input::quick_summary(&written).unwrap();
+    let selection = input::select_channels(
         &summary,
-        &read::SelectOptions {
+        &input::SelectOptions {
             encoders_topic: None,
             ground_truth_topic: Some("/umbmark/odometry/raw".into()),
         },
     )
     .unwrap();
     let mut raw: Vec<(i64, Pose2)> = Vec::new();
-    read::read_samples(&summary, &selection, &Default::default(), |sample| {
+    input::read_samples(&summary, &selection, &Default::default(), |sample| {
         if let Sample::Pose(p) = sample {
             raw.push((p.time_ns, p.pose_in_world));
         }

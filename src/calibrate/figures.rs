@@ -4,21 +4,23 @@
 //! each lap's predicted ellipse, the exact calibration measured as UMBmark's
 //! is, and the extended UMBmark of the bump runs.
 //!
-//! In: [`MeasuredLap`]s, and their [`ReadBack`]s for the later figures.
+//! In: [`MeasuredLap`]s, and their [`ReadBack`](super::ReadBack)s for the later figures.
 //! Out: one immutable result per method.
 
 use rayon::prelude::*;
 
 use super::{MeasuredLap, lap_sets, read_back::AfterCorrection};
 use crate::{
-    config::RobotParams,
-    exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
-    odometry::OdometryParams,
-    umbmark::{
+    calibrate::exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
+    calibrate::umbmark::{
         Correction, Direction, Figures, Nonsystematic, PerDirection, ReturnError, Scatter,
         return_error,
     },
-    uncertainty::{Ellipse, LapScatter, LapSpread, NoiseFit, ellipse_95, fit_wheel_noise},
+    calibrate::uncertainty::{
+        Ellipse, LapScatter, LapSpread, NoiseFit, ellipse_95, fit_wheel_noise,
+    },
+    config::RobotParams,
+    odometry::OdometryParams,
 };
 
 /// UMBmark on the bump-free laps' nominal return errors.

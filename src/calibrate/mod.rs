@@ -20,11 +20,14 @@
 //! samples to [`recording`].
 
 mod assemble;
+pub mod exact;
 pub mod figures;
 pub mod read_back;
 pub mod recording;
 pub mod spill;
 mod truth;
+pub mod umbmark;
+pub mod uncertainty;
 
 use std::path::PathBuf;
 
@@ -39,14 +42,14 @@ pub use read_back::{
 pub use recording::{Input, MeasuredLap, Recording, SkippedStretch, clean_options, robot_params};
 
 use crate::{
+    calibrate::exact::{ExactError, ExactOptions},
+    calibrate::umbmark::{Correction, Direction, Figures, Nonsystematic, PerDirection},
+    calibrate::uncertainty::NoiseFit,
     config,
     diagnostics::{SkipReason, Warning},
-    exact::{ExactError, ExactOptions},
+    input::{self, SelectOptions},
     laps::LapOptions,
     odometry::OdometryParams,
-    read::{self, SelectOptions},
-    umbmark::{Correction, Direction, Figures, Nonsystematic, PerDirection},
-    uncertainty::NoiseFit,
 };
 
 /// What can stop a run.
@@ -54,7 +57,7 @@ use crate::{
 pub enum CalibrateError {
     /// A recording could not be read.
     #[error(transparent)]
-    Read(#[from] read::ReadError),
+    Read(#[from] input::ReadError),
     /// A parameter is missing or wrong.
     #[error(transparent)]
     Config(#[from] config::ConfigError),
@@ -291,8 +294,8 @@ pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
 
 type SplitReadBack = (
     Vec<AfterCorrection>,
-    Vec<Option<crate::umbmark::ReturnError>>,
-    Vec<Option<crate::exact::LapTrack>>,
+    Vec<Option<crate::calibrate::umbmark::ReturnError>>,
+    Vec<Option<crate::calibrate::exact::LapTrack>>,
 );
 
 /// The read-back's parts, each one per lap.

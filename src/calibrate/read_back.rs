@@ -12,14 +12,14 @@ use rayon::prelude::*;
 
 use super::{Calibration, MeasuredLap, Result, lap_sets};
 use crate::{
-    exact::{ExactOptions, LapTrack},
+    calibrate::exact::{ExactOptions, LapTrack},
+    calibrate::umbmark::{Figures, ReturnError, return_error},
+    calibrate::uncertainty::{Ellipse, ellipse_95},
     math::{Pose2, thin},
     odometry::{
         DeadReckoner, NoiseBasis, OdometryParams, UncertainReckoner, WheelNoise, integrate,
     },
     samples::EncoderSample,
-    umbmark::{Figures, ReturnError, return_error},
-    uncertainty::{Ellipse, ellipse_95},
 };
 
 /// The parameters each lap is read back with.

@@ -18,15 +18,15 @@ use super::{
     truth::{GroundTruthTrack, RestSide},
 };
 use crate::{
-    clean::{CleanOptions, CleanStats, EncoderCleaner},
+    calibrate::umbmark::{ReturnError, return_error},
     config::{self, RawParams, RobotParams},
     diagnostics::SkipReason,
+    input::clean::{CleanOptions, CleanStats, EncoderCleaner},
+    input::{self, ChannelKind, SampleStats, Selection},
     laps::{Found, LapOptions, LapWindow, Segmenter, Skipped},
     math::Pose2,
     odometry::{OdometryParams, integrate},
-    read::{self, ChannelKind, SampleStats, Selection},
     samples::{EncoderSample, PoseSample, Sample},
-    umbmark::{ReturnError, return_error},
 };
 
 /// One recording of a run.
@@ -95,7 +95,7 @@ pub struct Recording {
     /// Its parameters.
     pub robot: RobotParams,
     /// What the recording holds.
-    pub summary: read::RecordingSummary,
+    pub summary: input::RecordingSummary,
     /// The channels used.
     pub selection: Selection,
     /// Counts from reading.
@@ -118,7 +118,7 @@ pub struct Recording {
 
 /// Reads the parameters of one recording whose encoders are `encoders`.
 pub fn robot_params(
-    summary: &read::RecordingSummary,
+    summary: &input::RecordingSummary,
     encoders: ChannelKind,
     robot_file: Option<&Path>,
 ) -> Result<RobotParams> {
@@ -133,12 +133,12 @@ pub fn robot_params(
         })?;
         raw.add_toml(path.to_path_buf(), &text)?;
     }
-    let angles = (encoders == ChannelKind::JointState).then_some(read::JOINT_TICKS_PER_REV);
+    let angles = (encoders == ChannelKind::JointState).then_some(input::JOINT_TICKS_PER_REV);
     Ok(raw.resolve(angles)?)
 }
 
 /// Whether a recording's `umbmark.test` record says it is a bump run.
-fn is_bump_recording(summary: &read::RecordingSummary) -> bool {
+fn is_bump_recording(summary: &input::RecordingSummary) -> bool {
     summary
         .metadata_record(config::TEST_RECORD)
         .and_then(|values| values.get("bumps"))
@@ -149,8 +149,8 @@ fn is_bump_recording(summary: &read::RecordingSummary) -> bool {
 /// Reads one recording: finds its laps and measures their return errors
 /// against the ground truth, streaming.
 pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
-    let summary = read::quick_summary(&input.path)?;
-    let selection = read::select_channels(&summary, &options.select)?;
+    let summary = input::quick_summary(&input.path)?;
+    let selection = input::select_channels(&summary, &options.select)?;
     let robot = robot_params(
         &summary,
         selection.encoders.kind,
@@ -172,7 +172,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let clean_options = clean_options(&robot, options);
     let mut cleaner = EncoderCleaner::new(clean_options);
     let decode = robot.decode_options();
-    let stats = read::read_samples(&summary, &selection, &decode, |sample| match sample {
+    let stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => laps.truth.push(pose),
         Sample::Encoder(encoder) => {
             for sample in cleaner.push(encoder) {
@@ -186,7 +186,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     }
     let (laps, skipped, rejected_legs_m, truth_duplicates) = laps.finish();
     if options.strict {
-        let damage = read::Damage {
+        let damage = input::Damage {
             cut: stats.cut.clone(),
             corrupt_chunks: stats.corrupt_chunks.clone(),
         };

@@ -14,12 +14,12 @@ use foxglove::messages::{
 use nalgebra::Point2;
 
 use crate::{
+    calibrate::umbmark::Direction,
+    calibrate::uncertainty::Ellipse,
     calibrate::{Calibration, Lap, lap_sets},
+    output::encode::{foxglove_timestamp, timestamp},
     proto,
     report::json::error_kind_label,
-    umbmark::Direction,
-    uncertainty::Ellipse,
-    write::{foxglove_timestamp, timestamp},
 };
 
 /// Colour of the ground-truth path.

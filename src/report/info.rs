@@ -5,7 +5,7 @@
 
 use std::io::{self, Write};
 
-use crate::read::{ReadError, RecordingSummary, SelectedChannel};
+use crate::input::{ReadError, RecordingSummary, SelectedChannel};
 
 /// A time in seconds, exactly as the integer nanoseconds give it.
 fn time(ns: Option<u64>) -> String {

@@ -6,16 +6,16 @@
 use std::path::PathBuf;
 
 use crate::{
-    calibrate::{Calibration, ExactCalibration, SkippedStretch},
-    config::{RobotParams, Ros2Params},
-    diagnostics::{Diagnostic, Notice},
-    exact::{ExactError, WheelErrors},
-    laps::Settled,
-    umbmark::{
+    calibrate::exact::{ExactError, WheelErrors},
+    calibrate::umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
         Scatter,
     },
-    uncertainty::{Ellipse, LapSpread},
+    calibrate::uncertainty::{Ellipse, LapSpread},
+    calibrate::{Calibration, ExactCalibration, SkippedStretch},
+    config::{RobotParams, Ros2Params},
+    diagnostics::{Diagnostic, Notice},
+    laps::Settled,
 };
 
 /// Version of the report's layout; raised when keys change meaning.

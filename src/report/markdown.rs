@@ -8,8 +8,8 @@ use std::io::{self, Write};
 
 use super::json::{Report, error_kind_label};
 use crate::{
-    umbmark::{Direction, DirectionFigures},
-    uncertainty::{Ellipse, LapSpread},
+    calibrate::umbmark::{Direction, DirectionFigures},
+    calibrate::uncertainty::{Ellipse, LapSpread},
 };
 
 fn mm(m: f64) -> String {

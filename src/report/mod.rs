@@ -21,7 +21,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
     let f = &calibration.figures;
     let c = &calibration.correction;
     let count = |direction, bumps: bool| calibration.laps_in(direction, bumps);
-    use crate::umbmark::Direction::{Ccw, Cw};
+    use crate::calibrate::umbmark::Direction::{Ccw, Cw};
     let inputs: Vec<String> = calibration
         .run
         .recordings

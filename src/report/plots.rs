@@ -10,9 +10,9 @@ use plotters::{coord::types::RangedCoordf64, prelude::*};
 
 use super::json::Report;
 use crate::{
+    calibrate::umbmark::Direction,
     calibrate::{LapPaths, MAX_PATH_POINTS},
     math::thin,
-    umbmark::Direction,
 };
 
 const CW: RGBColor = RGBColor(230, 120, 20);
@@ -96,7 +96,7 @@ fn figure(
 /// in mm, with the centres of gravity.
 pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
     let laps: Vec<_> = report.laps.iter().filter(|l| !l.bumps).collect();
-    let mm = |e: &crate::umbmark::ReturnError| (e.x_m * 1e3, e.y_m * 1e3);
+    let mm = |e: &crate::calibrate::umbmark::ReturnError| (e.x_m * 1e3, e.y_m * 1e3);
     let positions = |d: Direction, after: bool| -> Vec<(f64, f64)> {
         laps.iter()
             .filter(|l| l.direction == d)
@@ -110,7 +110,7 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
             .collect()
     };
     let (u, a) = (&report.umbmark, &report.after_correction);
-    let centre = |f: &crate::umbmark::DirectionFigures| (f.x_cg_m * 1e3, f.y_cg_m * 1e3);
+    let centre = |f: &crate::calibrate::umbmark::DirectionFigures| (f.x_cg_m * 1e3, f.y_cg_m * 1e3);
     let series = [
         ("cw, before", positions(Direction::Cw, false), CW, true),
         ("ccw, before", positions(Direction::Ccw, false), CCW, true),

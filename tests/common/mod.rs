@@ -9,7 +9,6 @@ use std::{
 use umbmark::{
     calibrate::{self, CalibrateOptions, Calibration, Input},
     simulate::{SimConfig, Simulation, simulate},
-    write,
 };
 
 /// The repository's root.
@@ -26,7 +25,7 @@ pub fn fixture(name: &str) -> PathBuf {
 pub fn simulated(dir: &Path, name: &str, config: &SimConfig) -> (Simulation, PathBuf) {
     let simulation = simulate(config).expect("valid config");
     let path = dir.join(name);
-    write::write_simulation(&simulation, &path).expect("written");
+    simulation.write(&path).expect("written");
     (simulation, path)
 }
 

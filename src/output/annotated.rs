@@ -20,16 +20,19 @@ use nalgebra::Point2;
 use prost::Message;
 
 use crate::{
+    calibrate::umbmark::Correction,
     calibrate::{Calibration, Recording, lap_ellipses, lap_paths_over},
-    clean::{CleanOptions, EncoderCleaner},
     config::RobotParams,
+    input::clean::{CleanOptions, EncoderCleaner},
+    input::{self, DecodeOptions, SampleDecoder, SelectedChannel},
     math::Pose2,
     odometry::{DeadReckoner, OdometryParams},
-    read::{self, DecodeOptions, SampleDecoder, SelectedChannel},
+    output::{
+        self, OutputResult as Result,
+        mcap_copy::{McapCopy, NewSchema},
+    },
     report::foxglove as render,
     samples::{EncoderSample, PoseSample, Sample},
-    umbmark::Correction,
-    write::{self, McapCopy, NewSchema, OutputResult as Result},
 };
 
 /// Topic of the odometry with the nominal parameters.
@@ -237,7 +240,7 @@ impl PoseWriter {
         };
         for (channel, pose) in self.pose_channels.iter().zip(poses) {
             self.buffer.clear();
-            write::pose_in_frame(pose, &self.frame_id)
+            output::encode::pose_in_frame(pose, &self.frame_id)
                 .encode(&mut self.buffer)
                 .expect("a Vec grows as needed");
             out.write(*channel, log_time_ns, &self.buffer)?;
@@ -247,7 +250,7 @@ impl PoseWriter {
                 out.write(
                     *channel,
                     log_time_ns,
-                    &write::ros2_odometry(pose, &self.frame_id),
+                    &output::encode::ros2_odometry(pose, &self.frame_id),
                 )?;
             }
         }
@@ -262,7 +265,7 @@ fn copy_with_odometry(
     destination: &Path,
     source: OdometrySource<'_>,
     additions: Additions<'_>,
-) -> Result<(PathBuf, read::Damage)> {
+) -> Result<(PathBuf, input::Damage)> {
     let OdometrySource {
         encoders,
         decode,
@@ -305,7 +308,7 @@ fn copy_with_odometry(
         source_log_times: VecDeque::new(),
         buffer: Vec::new(),
     };
-    let damage = read::for_each_record(input, |file, record| -> Result<()> {
+    let damage = input::for_each_record(input, |file, record| -> Result<()> {
         if current_file != Some(file) {
             current_file = Some(file);
             out.start_file();
@@ -520,25 +523,25 @@ pub fn write_corrected(
     input: &Path,
     robot: &RobotParams,
     correction: &Correction,
-    select: &read::SelectOptions,
+    select: &input::SelectOptions,
     destination: &Path,
     all_inputs: &[PathBuf],
     options: ExportOptions,
-) -> Result<(PathBuf, read::Damage)> {
-    let summary = read::quick_summary(input)?;
-    let encoders = read::select_role(
+) -> Result<(PathBuf, input::Damage)> {
+    let summary = input::quick_summary(input)?;
+    let encoders = input::select_role(
         &summary,
-        read::Role::WheelEncoder,
+        input::Role::WheelEncoder,
         select.encoders_topic.as_deref(),
     )?;
     let decode = robot.decode_options();
-    let (start, frame_id) = match read::select_channels(&summary, select) {
+    let (start, frame_id) = match input::select_channels(&summary, select) {
         Ok(selection) => first_pose(&summary, &selection, &decode)?,
         Err(_) => (Pose2::identity(), "odom".to_string()),
     };
     let mut robot = robot.clone();
-    if encoders.kind == read::ChannelKind::JointState {
-        robot.ticks_per_rev = read::JOINT_TICKS_PER_REV;
+    if encoders.kind == input::ChannelKind::JointState {
+        robot.ticks_per_rev = input::JOINT_TICKS_PER_REV;
         robot.counter_bits = None;
     }
     let nominal = OdometryParams::nominal(&robot);
@@ -579,12 +582,12 @@ pub fn write_corrected(
 
 /// The first ground-truth pose of a recording and its frame.
 fn first_pose(
-    summary: &read::RecordingSummary,
-    selection: &read::Selection,
+    summary: &input::RecordingSummary,
+    selection: &input::Selection,
     decode: &DecodeOptions,
 ) -> Result<(Pose2, String)> {
     let mut first = None;
-    let stats = read::read_samples(summary, selection, decode, |sample| {
+    let stats = input::read_samples(summary, selection, decode, |sample| {
         if let (None, Sample::Pose(pose)) = (&first, sample) {
             first = Some(pose.pose_in_world);
         }

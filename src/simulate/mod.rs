@@ -13,6 +13,8 @@
 //! stay proportional, so the true path is an exact circular arc: no
 //! integration error enters the truth.
 
+pub mod write;
+
 use std::f64::consts::PI;
 
 use rand::SeedableRng;
@@ -20,10 +22,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::{
+    calibrate::umbmark::Direction,
     config::RobotParams,
     math::{Pose2, heading_rad, interpolate, pose2},
     samples::{EncoderSample, PoseSample},
-    umbmark::Direction,
 };
 
 /// One lap of the program.

@@ -25,11 +25,11 @@ use nalgebra::{DVector, Dyn, Matrix3, OMatrix, Owned, U3, Vector3};
 use rayon::prelude::*;
 
 use crate::{
+    calibrate::umbmark::Direction,
     config::RobotParams,
     math::{Pose2, pose2, wrap_angle_rad},
     odometry::{DeadReckoner, OdometryParams},
     samples::EncoderSample,
-    umbmark::Direction,
 };
 
 /// One lap as the exact fit sees it: a few hundred ground-truth poses and

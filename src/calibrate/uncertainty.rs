@@ -17,8 +17,8 @@
 use nalgebra::{Matrix2, Point2, Vector2};
 
 use crate::{
+    calibrate::umbmark::{Direction, DirectionFigures, ReturnError},
     odometry::{NoiseBasis, WheelNoise, position_block},
-    umbmark::{Direction, DirectionFigures, ReturnError},
 };
 
 /// The 0.95 quantile of the chi-square distribution with 2 degrees of

@@ -1,4 +1,5 @@
-//! Stage `read`: recordings in, typed samples out.
+//! Stage `input`: recordings in, typed samples out, the encoder stream
+//! cleaned ([`clean`]).
 //!
 //! In: the path of a recording: an MCAP file, or a rosbag2 folder
 //! (`metadata.yaml` and MCAP files, read in order as one recording). Out: a
@@ -8,6 +9,7 @@
 //! records and message encodings (protobuf, ROS 2 CDR) on the input side; it
 //! streams, never loading a whole file.
 
+pub mod clean;
 mod decode;
 mod protobuf;
 pub mod ros2;
