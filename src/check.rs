@@ -390,23 +390,14 @@ impl Thresholds {
         Ok(())
     }
 
-    /// The `[check]` table of a TOML file (absent: no thresholds).
-    pub fn from_toml(path: &Path, text: &str) -> crate::config::Result<Self> {
+    /// The thresholds of the `[check]` table `check` of the configuration
+    /// file `path` (named in errors).
+    pub fn from_table(path: &Path, check: &toml::Table) -> crate::config::Result<Self> {
         let error = |reason: String| ConfigError::Toml {
             path: path.to_path_buf(),
             reason,
         };
-        // Other tables and keys (robot parameters) belong to other readers.
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| error(e.to_string()))?;
         let mut thresholds = Self::default();
-        let Some(check) = table.get("check") else {
-            return Ok(thresholds);
-        };
-        let check = check
-            .as_table()
-            .ok_or_else(|| error("[check] must be a table".to_string()))?;
         for (key, value) in check {
             let limit = match value {
                 toml::Value::Integer(n) => *n as f64,
@@ -616,41 +607,42 @@ mod threshold_tests {
         t
     }
 
+    /// The thresholds of the `[check]` table of the TOML `text`.
+    fn from_check(text: &str) -> crate::config::Result<Thresholds> {
+        let file: toml::Table = text.parse().unwrap();
+        let check = file
+            .get("check")
+            .and_then(|c| c.as_table())
+            .cloned()
+            .unwrap_or_default();
+        Thresholds::from_table("ci.toml".as_ref(), &check)
+    }
+
     #[test]
     fn reads_the_check_table_and_lets_flags_win() {
         let text =
             "wheelbase_m = 0.3\n[check]\nmax_e_max_syst_m = 0.3\nmin_laps_per_direction = 5\n";
-        let file = Thresholds::from_toml("ci.toml".as_ref(), text).unwrap();
+        let file = from_check(text).unwrap();
         assert_eq!(file.limit("max_e_max_syst_m"), Some(0.3));
         assert_eq!(file.limit("min_laps_per_direction"), Some(5.0));
         let merged = file.overridden_by(limits(&[("max_e_max_syst_m", 0.2)]));
         assert_eq!(merged.limit("max_e_max_syst_m"), Some(0.2));
         assert_eq!(merged.limit("min_laps_per_direction"), Some(5.0));
-        assert!(
-            Thresholds::from_toml("ci.toml".as_ref(), "")
-                .unwrap()
-                .is_empty()
-        );
+        assert!(from_check("").unwrap().is_empty());
     }
 
     #[test]
     fn unknown_or_bad_thresholds_name_the_key_and_file() {
-        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmax_emax = 1\n").unwrap_err();
+        let e = from_check("[check]\nmax_emax = 1\n").unwrap_err();
         assert!(
             e.to_string().contains("max_emax") && e.to_string().contains("ci.toml"),
             "{e}"
         );
-        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmax_ed_deviation = -1\n")
-            .unwrap_err();
+        let e = from_check("[check]\nmax_ed_deviation = -1\n").unwrap_err();
         assert!(e.to_string().contains("max_ed_deviation"), "{e}");
-        let e = Thresholds::from_toml("ci.toml".as_ref(), "[check]\nmin_share_inside_95 = 95\n")
-            .unwrap_err();
+        let e = from_check("[check]\nmin_share_inside_95 = 95\n").unwrap_err();
         assert!(e.to_string().contains("from 0 to 1"), "{e}");
-        let e = Thresholds::from_toml(
-            "ci.toml".as_ref(),
-            "[check]\nmin_laps_per_direction = 2.5\n",
-        )
-        .unwrap_err();
+        let e = from_check("[check]\nmin_laps_per_direction = 2.5\n").unwrap_err();
         assert!(e.to_string().contains("a whole number"), "{e}");
     }
 

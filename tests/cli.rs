@@ -303,12 +303,13 @@ fn fixtures_regenerate_byte_identically() {
         }
         let committed = config.with_extension("mcap");
         let fresh = dir.path().join(committed.file_name().unwrap());
+        // The recording is named after its configuration file.
         let output = umbmark(&[
             "simulate",
             "--config",
             config.to_str().unwrap(),
-            "-o",
-            fresh.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
         ]);
         assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
         assert!(
@@ -329,28 +330,50 @@ fn same_bytes(a: &Path, b: &Path) -> bool {
 #[test]
 fn simulate_prints_the_truth_as_json() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("s.mcap");
+    let out = dir.path().to_str().unwrap();
     let output = umbmark(&[
-        "simulate",
-        "-o",
-        out.to_str().unwrap(),
-        "--laps",
-        "cw,ccw",
-        "--e-b",
-        "1.02",
+        "simulate", "--out", out, "--name", "s", "--laps", "cw,ccw", "--e-b", "1.02",
     ]);
     assert_eq!(output.status.code(), Some(0));
+    assert!(dir.path().join("s.mcap").is_file());
     let printed: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(printed["truth"]["e_b"], 1.02);
     assert_eq!(printed["truth"]["laps"].as_array().unwrap().len(), 2);
-    let bad = umbmark(&[
-        "simulate",
-        "-o",
-        out.to_str().unwrap(),
-        "--laps",
-        "sideways",
-    ]);
+    let bad = umbmark(&["simulate", "--out", out, "--laps", "sideways"]);
     assert_eq!(bad.status.code(), Some(1));
+    // One configuration file for every subcommand: simulate reads its
+    // [simulate] table, and a table no subcommand reads is an error.
+    let config = dir.path().join("both.toml");
+    std::fs::write(
+        &config,
+        "[check]\nmax_ed_deviation = 0.1\n[simulate]\nlaps = \"cw\"\n",
+    )
+    .unwrap();
+    let both = umbmark(&[
+        "simulate",
+        "--out",
+        out,
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    assert_eq!(both.status.code(), Some(0), "{}", text(&both.stderr));
+    let printed: serde_json::Value = serde_json::from_slice(&both.stdout).unwrap();
+    assert_eq!(printed["truth"]["laps"].as_array().unwrap().len(), 1);
+    assert!(dir.path().join("both.mcap").is_file());
+    std::fs::write(&config, "[simulat]\nlaps = \"cw\"\n").unwrap();
+    let typo = umbmark(&[
+        "simulate",
+        "--out",
+        out,
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    assert_eq!(typo.status.code(), Some(1));
+    assert!(
+        text(&typo.stderr).contains("\"simulat\""),
+        "{}",
+        text(&typo.stderr)
+    );
 }
 
 fn write_cut(

@@ -227,7 +227,11 @@ fn the_phase_sets_each_lap_off_between_samples() {
 #[test]
 fn the_committed_fixture_agrees_rest_to_rest() {
     let toml_path = common::fixture("umbmark-between-samples.toml");
-    let config: SimConfig = toml::from_str(&std::fs::read_to_string(&toml_path).unwrap()).unwrap();
+    let mut file: toml::Table = std::fs::read_to_string(&toml_path)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let config: SimConfig = file.remove("simulate").unwrap().try_into().unwrap();
     let simulation = umbmark::simulate::simulate(&config).unwrap();
     check_recording(
         "umbmark-between-samples.mcap",

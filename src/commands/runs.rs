@@ -1,0 +1,146 @@
+//! What `calibrate` and `check` share: the batch's arguments, and the
+//! batch run with a progress bar on stderr, each run's summary on stdout.
+
+use std::{io::Write, path::PathBuf};
+
+use anyhow::Result;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use umbmark::{
+    batch::{self, BatchOptions},
+    calibrate::CalibrateOptions,
+    input::SelectOptions,
+    output::annotated::ExportOptions,
+};
+
+use super::{ExportArgs, OutArgs, Outcome, TopicArgs, non_negative_f64, positive_f64};
+
+/// Which channels and parameters to use.
+#[derive(Debug, Args)]
+pub struct InputArgs {
+    /// TOML file with robot parameters; its keys override the recording's
+    /// `umbmark.robot` metadata record.
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    #[command(flatten)]
+    pub topics: TopicArgs,
+}
+
+/// What a batch of runs reads and writes (`calibrate` and `check`).
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Recordings: MCAP files, or folders searched for them (a rosbag2
+    /// folder is one recording). Each is calibrated on its own unless
+    /// `--group` is given.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Recordings of bump runs (extended UMBmark), compared with each run's bump-free laps.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub bumps: Vec<PathBuf>,
+    /// Pool the laps of all inputs into one run named NAME.
+    #[arg(long, value_name = "NAME")]
+    pub group: Option<String>,
+    /// Output folder: each run writes `<out>/<run>/`, the batch
+    /// `<out>/summary.json` and `.md`.
+    #[command(flatten)]
+    pub out: OutArgs,
+    /// Longest distance in time from a lap's start or end to the ground-truth sample used, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = positive_f64)]
+    pub max_ground_truth_gap_s: f64,
+    /// Write the reports only, no calibrated MCAP copies.
+    #[arg(long)]
+    pub report_only: bool,
+    /// A damaged recording (cut short, corrupt chunks) is an error, not a warning.
+    #[arg(long)]
+    pub strict: bool,
+    /// How far back in time an encoder sample may arrive and still be put in order, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = non_negative_f64)]
+    pub reorder_window_s: f64,
+    /// Wheel speed above which an encoder step is a glitch (not integrated), m/s.
+    #[arg(long, value_name = "M/S", default_value_t = 5.0, value_parser = positive_f64)]
+    pub max_wheel_speed_mps: f64,
+    #[command(flatten)]
+    pub export: ExportArgs,
+    #[command(flatten)]
+    pub input: InputArgs,
+}
+
+impl From<&RunArgs> for BatchOptions {
+    fn from(args: &RunArgs) -> Self {
+        Self {
+            calibrate: CalibrateOptions {
+                robot_file: args.input.robot.clone(),
+                select: SelectOptions::from(&args.input.topics),
+                max_ground_truth_gap_s: args.max_ground_truth_gap_s,
+                reorder_window_s: args.reorder_window_s,
+                max_wheel_speed_mps: args.max_wheel_speed_mps,
+                strict: args.strict,
+                ..CalibrateOptions::default()
+            },
+            export: ExportOptions::from(&args.export),
+            out: args.out.out.clone(),
+            report_only: args.report_only,
+        }
+    }
+}
+
+/// Plans and runs a batch with a progress bar on stderr (drawn only when
+/// stderr is a terminal); prints each run's summary to stdout and writes
+/// the batch summary.
+pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
+    let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
+    let options = BatchOptions::from(args);
+    let progress = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(runs.len() as u64), ProgressDrawTarget::stderr())
+    };
+    progress.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} runs {msg}",
+        )
+        .expect("a valid template"),
+    );
+    let results = batch::run_all(&runs, &options, &|result| {
+        progress.inc(1);
+        progress.set_message(result.row.name.clone());
+    });
+    progress.finish_and_clear();
+    let mut stdout = std::io::stdout().lock();
+    for result in &results {
+        match result.row.status {
+            batch::Status::Failed => eprintln!(
+                "error: {}",
+                result.row.note.as_deref().unwrap_or("the run failed")
+            ),
+            _ => stdout.write_all(result.text.as_bytes())?,
+        }
+        if !quiet {
+            for line in &result.diagnostics {
+                eprintln!("warning: {}: {line}", result.row.name);
+            }
+        }
+    }
+    if umbmark::interrupt::requested() {
+        anyhow::bail!("interrupted: no summary written");
+    }
+    batch::write_summary(&results, &args.out.out)?;
+    writeln!(
+        stdout,
+        "summary: {}",
+        args.out.out.join("summary.md").display()
+    )?;
+    Ok(results)
+}
+
+pub(super) fn run_outcome(results: &[batch::RunResult]) -> Outcome {
+    let outcomes: Vec<Outcome> = results
+        .iter()
+        .map(|r| match r.row.status {
+            batch::Status::Ok => Outcome::Success,
+            batch::Status::Partial => Outcome::Partial,
+            batch::Status::Failed => Outcome::Failure,
+        })
+        .collect();
+    Outcome::of_batch(&outcomes)
+}
