@@ -1,4 +1,4 @@
-//! The performance harness (issue 8): generates large recordings, then runs
+//! The performance harness: generates large recordings, then runs
 //! side by side the bare streaming read (the `mcap` crate's reader iterating
 //! every message), the bare copy (every record read and written again with
 //! the same compression), and `umbmark calibrate` with and without the MCAP

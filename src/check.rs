@@ -537,7 +537,7 @@ mod tests {
     }
 
     #[test]
-    fn figures_of_issue_9_have_thresholds_and_a_missing_one_fails() {
+    fn exact_and_noise_figures_have_thresholds_and_a_missing_one_fails() {
         let t = limits(&[
             ("max_exact_e_max_syst_after_loo_m", 0.01),
             ("max_es_deviation", 0.002),

@@ -7,8 +7,7 @@
 //! one after they stopped (times the simulator reports), against the true
 //! poses at rest.
 
-mod common;
-
+use crate::common;
 use umbmark::{
     math::{Pose2, heading_rad, wrap_angle_rad},
     samples::EncoderSample,

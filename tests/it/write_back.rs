@@ -2,9 +2,8 @@
 //! of their content, with the Python readers and `pymcap-cli doctor`, is
 //! `tests/python/check_written.py`, run by `.ci/python-checks`.)
 
-mod common;
-
-use common::umbmark;
+use crate::common;
+use crate::common::umbmark;
 
 use std::{collections::BTreeMap, path::Path};
 
@@ -160,7 +159,7 @@ fn correct_applies_an_earlier_calibration_to_another_recording() {
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("umbmark-bumps.mcap"));
 
-    // Issue 9: `--exact` applies the exact calibration instead, a report
+    // `--exact` applies the exact calibration instead, a report
     // without one is refused with its reason.
     let exact = umbmark(&[
         "correct",

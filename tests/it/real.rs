@@ -5,8 +5,7 @@
 //! heading correction before the first leg, ground truth that settles), and
 //! agrees with that computation.
 
-mod common;
-
+use crate::common;
 use std::path::PathBuf;
 
 use approx::assert_abs_diff_eq;

@@ -3,10 +3,9 @@
 //! rosbag2 folders (one split into two files) and a single file, with each
 //! kind of ground truth. Their calibration agrees with the protobuf one.
 
-mod common;
-
+use crate::common;
+use crate::common::{text, umbmark};
 use approx::assert_abs_diff_eq;
-use common::{text, umbmark};
 use umbmark::{
     calibrate::{self, CalibrateOptions, Input},
     input,

@@ -1,8 +1,7 @@
-//! Issue 9: the exact calibration of the whole laps, next to UMBmark's, on
+//! The exact calibration of the whole laps, next to UMBmark's, on
 //! simulated recordings whose true errors are known.
 
-mod common;
-
+use crate::common;
 use umbmark::{calibrate::figures_with, simulate::SimConfig};
 
 /// Noise-free laps: E_d - 1, E_b - 1 and E_s - 1 each within 1% of the

@@ -1,16 +1,15 @@
-//! Damaged recordings and bad input (issue 7): every run ends with a
+//! Damaged recordings and bad input: every run ends with a
 //! documented exit code and a message, never a panic; the input is not
 //! modified; no partial output is left; unfinished recordings give the laps
 //! completed before the cut.
 
-mod common;
-
+use crate::common;
 use std::{
     collections::BTreeMap,
     path::{Path, PathBuf},
 };
 
-use common::{text, umbmark};
+use crate::common::{text, umbmark};
 use umbmark::{diagnostics::Diagnostic, samples::EncoderSample, simulate::SimConfig};
 
 /// Every file under `dir`, with its bytes.
@@ -106,7 +105,7 @@ fn run_and_check(input: &Path, out: &Path) -> (i32, String) {
     (code, stderr)
 }
 
-/// Issue 7: a fixture truncated at many offsets.
+/// A fixture truncated at many offsets.
 #[test]
 fn truncated_recordings_end_with_a_documented_code_and_keep_the_laps_before_the_cut() {
     let source = common::fixture("umbmark-short.mcap");
@@ -174,7 +173,7 @@ fn truncated_recordings_end_with_a_documented_code_and_keep_the_laps_before_the_
     assert!(with_laps >= 3, "only {with_laps} truncations kept laps");
 }
 
-/// Issue 7: bytes flipped at many places.
+/// Bytes flipped at many places.
 #[test]
 fn flipped_bytes_never_make_a_panic_or_a_partial_output() {
     let source = common::fixture("umbmark-short.mcap");

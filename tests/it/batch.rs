@@ -1,9 +1,8 @@
 //! Batches and CI use: folders of recordings, `--group`, the summary,
 //! `umbmark check` with thresholds, exit codes and JUnit, the SVG figures.
 
-mod common;
-
-use common::{text, umbmark};
+use crate::common;
+use crate::common::{text, umbmark};
 
 use std::{path::Path, process::Command};
 
@@ -31,7 +30,7 @@ fn small(seed: u64, laps: &str) -> SimConfig {
     }
 }
 
-/// Issue 5: a batch of 20 recordings with one broken among them finishes
+/// A batch of 20 recordings with one broken among them finishes
 /// with the 19 reported and exit 3.
 #[test]
 fn a_batch_with_one_broken_recording_reports_the_others_and_exits_3() {
@@ -152,7 +151,7 @@ fn check(out: &Path, extra: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-/// Issue 5: `umbmark check` passes and fails exactly at the thresholds.
+/// `umbmark check` passes and fails exactly at the thresholds.
 #[test]
 fn check_passes_at_the_threshold_and_fails_just_below_it() {
     let dir = tempfile::tempdir().unwrap();

@@ -1,8 +1,7 @@
 //! Replays the inputs the fuzzer (fuzz/) once crashed on, and its seeds:
 //! each must give an error or a calibration, never a panic.
 
-mod common;
-
+use crate::common;
 use umbmark::calibrate::{self, CalibrateOptions, Input};
 
 #[test]

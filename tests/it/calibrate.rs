@@ -1,8 +1,7 @@
 //! End-to-end calibration through the library: simulated recordings in,
 //! laps, return errors and UMBmark figures out.
 
-mod common;
-
+use crate::common;
 use approx::assert_abs_diff_eq;
 use umbmark::{
     calibrate::umbmark::Direction,
@@ -19,7 +18,7 @@ fn directions(calibration: &umbmark::calibrate::Calibration) -> Vec<Direction> {
         .collect()
 }
 
-/// Issue 2: a noise-free simulation with E_d = 1.001, E_b = 1.01, L = 4 m,
+/// A noise-free simulation with E_d = 1.001, E_b = 1.01, L = 4 m,
 /// b = 0.34 m gives the first test vector's centres of gravity within 0.5 mm.
 #[test]
 fn clean_fixture_matches_the_first_test_vector() {
@@ -39,7 +38,7 @@ fn clean_fixture_matches_the_first_test_vector() {
     assert_abs_diff_eq!(f.e_b, 1.009694, epsilon = 2e-5);
 }
 
-/// Issue 3: on a noise-free recording with E_d = 1.001 and E_b = 1.01 the
+/// On a noise-free recording with E_d = 1.001 and E_b = 1.01 the
 /// after-correction E_max,syst is at least 10 times smaller than before.
 #[test]
 fn correction_shrinks_the_systematic_error_tenfold() {

@@ -1,8 +1,7 @@
 //! The `umbmark` binary: commands, files, exit codes.
 
-mod common;
-
-use common::{text, umbmark};
+use crate::common;
+use crate::common::{text, umbmark};
 
 use std::{path::Path, process::Command};
 

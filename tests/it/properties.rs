@@ -1,10 +1,9 @@
-//! Property tests of the math (issue 7): results invariant under moving or
+//! Property tests of the math: results invariant under moving or
 //! rotating the recording in the world; E_d, E_b of 1 for error-free
 //! motion; corrections compose as the method says; cleaning undoes any
 //! shuffle within its window.
 
-mod common;
-
+use crate::common;
 use proptest::prelude::*;
 use umbmark::{
     calibrate::umbmark::Correction,
@@ -104,7 +103,7 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
-    /// Issue 9: the exact fit and the noise fit take any laps (random ticks,
+    /// The exact fit and the noise fit take any laps (random ticks,
     /// random ground truth, repeated times) without panicking; whatever the
     /// exact fit returns is finite.
     #[test]

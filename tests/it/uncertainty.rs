@@ -1,8 +1,7 @@
-//! Issue 9: the predicted 95% ellipses of the return positions, on
+//! The predicted 95% ellipses of the return positions, on
 //! simulated recordings with random wheel noise of the per-wheel model.
 
-mod common;
-
+use crate::common;
 use umbmark::{odometry::WheelNoise, simulate::SimConfig};
 
 fn noisy(seed: u64) -> SimConfig {

@@ -5,8 +5,7 @@
 //! and E_d, E_b agree to 1e-9. One recording sets each motion off and stops
 //! it between encoder samples.
 
-mod common;
-
+use crate::common;
 use approx::assert_abs_diff_eq;
 
 #[test]
@@ -25,7 +24,7 @@ fn laps_and_figures_agree_with_the_independent_computation() {
     assert_eq!(checked, 20);
 }
 
-/// Issue 9: the exact calibration recovers the true errors the independent
+/// The exact calibration recovers the true errors the independent
 /// simulator drove with (its parameters; it has no scale error) within 1%,
 /// from recordings whose truth was integrated in 1 ms steps by other code.
 #[test]

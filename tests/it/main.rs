@@ -1,0 +1,18 @@
+//! The integration tests, one binary: the command line, the library's
+//! calibration on simulated, independent and real recordings, the MCAP
+//! files umbmark writes, and damaged inputs. Shared set-up is in [`common`].
+
+mod batch;
+mod calibrate;
+mod cli;
+mod common;
+mod exact;
+mod faults;
+mod fuzz_regressions;
+mod independent;
+mod properties;
+mod real;
+mod rest_to_rest;
+mod ros2;
+mod uncertainty;
+mod write_back;
