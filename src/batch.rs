@@ -194,9 +194,9 @@ fn write_outputs(
     for (name, svg) in figures {
         files.push((
             name,
-            svg.map_err(|reason| output::OutputError::Render {
+            svg.map_err(|source| output::OutputError::Render {
                 figure: name.to_string(),
-                reason,
+                source,
             })?
             .into_bytes(),
         ));

@@ -184,7 +184,7 @@ impl Threshold {
     }
 
     /// Checks a limit against the threshold's range.
-    pub fn validate(&self, limit: f64) -> Result<(), String> {
+    pub fn validate(&self, limit: f64) -> Result<(), ThresholdError> {
         let ok = limit.is_finite()
             && match self.range {
                 Range::NonNegative => limit >= 0.0,
@@ -194,17 +194,44 @@ impl Threshold {
         if ok {
             Ok(())
         } else {
-            Err(format!(
-                "{} = {limit}: must be {}",
-                self.key,
-                match self.range {
-                    Range::NonNegative => "a number >= 0",
-                    Range::Share => "from 0 to 1",
-                    Range::Count => "a whole number >= 0",
-                }
-            ))
+            Err(ThresholdError::OutOfRange {
+                key: self.key,
+                limit,
+                range: self.range,
+            })
         }
     }
+}
+
+impl fmt::Display for Range {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Range::NonNegative => "a number >= 0",
+            Range::Share => "from 0 to 1",
+            Range::Count => "a whole number >= 0",
+        })
+    }
+}
+
+/// A threshold that cannot be set.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ThresholdError {
+    /// No threshold has this key.
+    #[error("unknown threshold {key} (known: {})", THRESHOLDS.map(|t| t.key).join(", "))]
+    Unknown {
+        /// The key.
+        key: String,
+    },
+    /// The limit is outside the threshold's range.
+    #[error("{key} = {limit}: must be {range}")]
+    OutOfRange {
+        /// The threshold.
+        key: &'static str,
+        /// The limit.
+        limit: f64,
+        /// Its range.
+        range: Range,
+    },
 }
 
 fn missing(what: &str) -> Result<f64, String> {
@@ -380,10 +407,9 @@ impl Thresholds {
 
     /// Sets the limit of the threshold `key`, refusing unknown keys and
     /// limits out of the threshold's range.
-    pub fn set(&mut self, key: &str, limit: f64) -> Result<(), String> {
-        let t = threshold(key).ok_or_else(|| {
-            let known: Vec<&str> = THRESHOLDS.iter().map(|t| t.key).collect();
-            format!("unknown threshold {key} (known: {})", known.join(", "))
+    pub fn set(&mut self, key: &str, limit: f64) -> Result<(), ThresholdError> {
+        let t = threshold(key).ok_or_else(|| ThresholdError::Unknown {
+            key: key.to_string(),
         })?;
         t.validate(limit)?;
         self.limits.insert(t.key, limit);

@@ -37,23 +37,31 @@ pub fn planar_from_3d(x_m: f64, y_m: f64, orientation: &UnitQuaternion<f64>) -> 
     pose2(x_m, y_m, yaw)
 }
 
+/// Why a pose from a recording cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoseError {
+    /// A coordinate (x, y, then the quaternion's x, y, z, w) is not finite.
+    #[error("the pose holds a non-finite value: {0:?}")]
+    NonFinite([f64; 6]),
+    /// The orientation quaternion `[x, y, z, w]` has (nearly) zero length.
+    #[error("the orientation quaternion is (near) zero: {0:?}")]
+    ZeroQuaternion([f64; 4]),
+}
+
 /// Quaternions shorter than this are rejected rather than normalised.
 const MIN_QUATERNION_NORM: f64 = 1e-6;
 
 /// The planar pose of a 3D position and orientation quaternion
 /// `[x, y, z, w]` from a recording: non-finite values are refused, the
 /// quaternion is normalised, a (near) zero one rejected.
-pub fn planar_pose(position: [f64; 2], [qx, qy, qz, qw]: [f64; 4]) -> Result<Pose2, String> {
+pub fn planar_pose(position: [f64; 2], [qx, qy, qz, qw]: [f64; 4]) -> Result<Pose2, PoseError> {
     let values = [position[0], position[1], qx, qy, qz, qw];
     if values.iter().any(|v| !v.is_finite()) {
-        return Err(format!("the pose holds a non-finite value: {values:?}"));
+        return Err(PoseError::NonFinite(values));
     }
     let quaternion = nalgebra::Quaternion::new(qw, qx, qy, qz);
     if quaternion.norm() < MIN_QUATERNION_NORM {
-        return Err(format!(
-            "the orientation quaternion is (near) zero: {:?}",
-            [qx, qy, qz, qw]
-        ));
+        return Err(PoseError::ZeroQuaternion([qx, qy, qz, qw]));
     }
     Ok(planar_from_3d(
         position[0],

@@ -69,7 +69,7 @@ impl clap::Args for ThresholdFlags {
                         let limit: f64 = text
                             .parse()
                             .map_err(|_| format!("{text:?} is not a number"))?;
-                        t.validate(limit)?;
+                        t.validate(limit).map_err(|e| e.to_string())?;
                         Ok(limit)
                     }),
             )

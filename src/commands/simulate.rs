@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use umbmark::simulate::{self, PARAMETERS, ParameterKind, SimConfig};
+use umbmark::simulate::{self, PARAMETERS, Parameter, ParameterKind, SimConfig};
 
 use super::{OutArgs, Outcome, config_table};
 
@@ -49,19 +49,27 @@ impl SimFlags {
     }
 }
 
-/// A flag's text as the TOML value of a parameter of `kind`.
-fn parameter_value(kind: ParameterKind, text: &str) -> Result<toml::Value, String> {
+/// A flag's text as the TOML value of `parameter`, in its range.
+fn parameter_value(parameter: &Parameter, text: &str) -> Result<toml::Value, String> {
     let number = |text: &str| {
         text.trim()
             .parse::<f64>()
             .map_err(|_| format!("{text:?} is not a number"))
     };
-    Ok(match kind {
-        ParameterKind::Number => toml::Value::Float(number(text)?),
-        ParameterKind::Integer => toml::Value::Integer(
-            text.parse()
-                .map_err(|_| format!("{text:?} is not a whole number"))?,
-        ),
+    let in_range = |value: f64| parameter.check(value).map_err(|e| e.to_string());
+    Ok(match parameter.kind {
+        ParameterKind::Number => {
+            let value = number(text)?;
+            in_range(value)?;
+            toml::Value::Float(value)
+        }
+        ParameterKind::Integer => {
+            let value: i64 = text
+                .parse()
+                .map_err(|_| format!("{text:?} is not a whole number"))?;
+            in_range(value as f64)?;
+            toml::Value::Integer(value)
+        }
         ParameterKind::Text | ParameterKind::Switch => toml::Value::String(text.to_string()),
         ParameterKind::Pose => {
             let parts: Vec<f64> = text.split(',').map(number).collect::<Result<_, _>>()?;
@@ -113,7 +121,7 @@ impl clap::Args for SimFlags {
                         _ => "X",
                     })
                     .allow_negative_numbers(true)
-                    .value_parser(move |text: &str| parameter_value(kind, text)),
+                    .value_parser(move |text: &str| parameter_value(p, text)),
             })
         })
     }
@@ -136,7 +144,7 @@ pub fn run(args: &SimulateArgs) -> Result<Outcome> {
     args.parameters
         .apply(&mut config)
         .map_err(anyhow::Error::msg)?;
-    let simulation = simulate::simulate(&config).map_err(anyhow::Error::msg)?;
+    let simulation = simulate::simulate(&config)?;
     let name = match (&args.name, &args.config) {
         (Some(name), _) => name.clone(),
         (None, Some(path)) => path
@@ -215,5 +223,18 @@ mod tests {
             );
         }
         assert!(Cli::try_parse_from(["umbmark", "simulate", "--e-d", "one"]).is_err());
+        // Values out of a parameter's range are usage errors, named.
+        for bad in [
+            ["--e-d", "-1"],
+            ["--encoder-hz", "0"],
+            ["--motion-phase", "1"],
+            ["--counter-bits", "70"],
+            ["--slip-per-leg", "-0.1"],
+        ] {
+            let mut argv = vec!["umbmark", "simulate"];
+            argv.extend(bad);
+            let error = Cli::try_parse_from(&argv).unwrap_err().to_string();
+            assert!(error.contains(&bad[0][2..].replace('-', "_")), "{error}");
+        }
     }
 }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
 
 use super::{
-    ReadError, Result, protobuf,
+    MessageError, ReadError, Result, protobuf,
     ros2::{self, JointState, Odometry, PoseStamped, TfMessage},
     scan::{Cut, Flow, scan_records_skipping},
     select::{ChannelKind, SelectedChannel, Selection},
@@ -80,7 +80,7 @@ pub struct SampleStats {
 }
 
 enum Issue {
-    Undecodable(String),
+    Undecodable(MessageError),
     SkippedJointState,
     UnresolvedTransform,
 }
@@ -179,12 +179,14 @@ impl SampleDecoder {
         log_time_ns: i64,
     ) -> Result<std::result::Result<Option<Sample>, Issue>> {
         let pose = |time_ns: i64, pose: &ros2::Pose| {
-            ros2::planar(&pose.position, &pose.orientation).map(|pose_in_world| {
-                Some(Sample::Pose(PoseSample {
-                    time_ns,
-                    pose_in_world,
-                }))
-            })
+            ros2::planar(&pose.position, &pose.orientation)
+                .map_err(MessageError::from)
+                .map(|pose_in_world| {
+                    Some(Sample::Pose(PoseSample {
+                        time_ns,
+                        pose_in_world,
+                    }))
+                })
         };
         Ok(match channel.kind {
             ChannelKind::WheelEncoders | ChannelKind::PoseInFrame => {
@@ -217,9 +219,7 @@ impl SampleDecoder {
                                     right_ticks: ticks(a_r),
                                 })))
                             } else {
-                                Err(Issue::Undecodable(format!(
-                                    "non-finite joint positions {a_l}, {a_r}"
-                                )))
+                                Err(Issue::Undecodable(MessageError::JointPositions(a_l, a_r)))
                             }
                         }
                         _ => Err(Issue::SkippedJointState),

@@ -38,6 +38,51 @@ pub const POSE_IN_FRAME_SCHEMA: &str = "foxglove.PoseInFrame";
 /// unless asked for by name.
 pub const OWN_TOPIC_PREFIX: &str = "/umbmark/";
 
+/// Why one message cannot be used (the message is skipped and counted).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MessageError {
+    /// The protobuf bytes do not decode.
+    #[error("{0}")]
+    Protobuf(String),
+    /// A field the message needs is absent.
+    #[error("{0}")]
+    Missing(&'static str),
+    /// A timestamp outside the nanoseconds an i64 holds.
+    #[error("timestamp {seconds} s {nanos} ns is out of range")]
+    Timestamp {
+        /// Its seconds.
+        seconds: i64,
+        /// Its nanoseconds.
+        nanos: i64,
+    },
+    /// A channel kind without a protobuf schema.
+    #[error("{0:?} messages are not protobuf")]
+    NotProtobuf(ChannelKind),
+    /// Shorter than the CDR encapsulation header.
+    #[error("the message is shorter than the CDR encapsulation header")]
+    CdrHeader,
+    /// Parameter-list CDR.
+    #[error("parameter-list CDR (PL_CDR) is not a ROS 2 message encoding")]
+    ParameterList,
+    /// Extended CDR, version 2.
+    #[error(
+        "the message uses XCDR2 (representation id {0:#04x}), which umbmark cannot decode; record with plain CDR (XCDR1)"
+    )]
+    Xcdr2(u8),
+    /// Another CDR representation.
+    #[error("unknown CDR representation id {0:02x?}")]
+    Representation([u8; 2]),
+    /// The CDR bytes do not decode as the message type.
+    #[error("CDR decoding failed: {0}")]
+    Cdr(String),
+    /// The pose cannot be used.
+    #[error(transparent)]
+    Pose(#[from] crate::math::PoseError),
+    /// Non-finite wheel joint positions, rad.
+    #[error("non-finite joint positions {0}, {1}")]
+    JointPositions(f64, f64),
+}
+
 /// What can go wrong while reading a recording.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {

@@ -6,17 +6,22 @@
 
 use prost::Message;
 
-use super::ChannelKind;
+use super::{ChannelKind, MessageError};
 use crate::{
     math::planar_pose,
     proto,
     samples::{EncoderSample, PoseSample, Sample},
 };
 
-pub(super) fn decode(kind: ChannelKind, data: &[u8], log_time_ns: i64) -> Result<Sample, String> {
+pub(super) fn decode(
+    kind: ChannelKind,
+    data: &[u8],
+    log_time_ns: i64,
+) -> Result<Sample, MessageError> {
+    let protobuf = |e: prost::DecodeError| MessageError::Protobuf(e.to_string());
     match kind {
         ChannelKind::WheelEncoders => {
-            let message = proto::WheelEncoders::decode(data).map_err(|e| e.to_string())?;
+            let message = proto::WheelEncoders::decode(data).map_err(protobuf)?;
             let time_ns = match message.timestamp {
                 Some(t) => timestamp_ns(t.seconds, i64::from(t.nanos))?,
                 None => log_time_ns,
@@ -28,30 +33,32 @@ pub(super) fn decode(kind: ChannelKind, data: &[u8], log_time_ns: i64) -> Result
             }))
         }
         ChannelKind::PoseInFrame => {
-            let message =
-                foxglove::messages::PoseInFrame::decode(data).map_err(|e| e.to_string())?;
+            let message = foxglove::messages::PoseInFrame::decode(data).map_err(protobuf)?;
             let time_ns = match message.timestamp {
                 Some(t) => timestamp_ns(i64::from(t.sec()), i64::from(t.nsec()))?,
                 None => log_time_ns,
             };
-            let pose = message.pose.ok_or("the message has no pose")?;
-            let p = pose.position.ok_or("the pose has no position")?;
-            let q = pose.orientation.ok_or("the pose has no orientation")?;
+            let missing = MessageError::Missing;
+            let pose = message.pose.ok_or(missing("the message has no pose"))?;
+            let p = pose.position.ok_or(missing("the pose has no position"))?;
+            let q = pose
+                .orientation
+                .ok_or(missing("the pose has no orientation"))?;
             let pose_in_world = planar_pose([p.x, p.y], [q.x, q.y, q.z, q.w])?;
             Ok(Sample::Pose(PoseSample {
                 time_ns,
                 pose_in_world,
             }))
         }
-        other => Err(format!("{other:?} messages are not protobuf")),
+        other => Err(MessageError::NotProtobuf(other)),
     }
 }
 
-fn timestamp_ns(seconds: i64, nanos: i64) -> Result<i64, String> {
+fn timestamp_ns(seconds: i64, nanos: i64) -> Result<i64, MessageError> {
     seconds
         .checked_mul(1_000_000_000)
         .and_then(|ns| ns.checked_add(nanos))
-        .ok_or_else(|| format!("timestamp {seconds} s {nanos} ns is out of range"))
+        .ok_or(MessageError::Timestamp { seconds, nanos })
 }
 
 /// The frame of a ground-truth message.

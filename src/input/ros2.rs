@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::math::{Pose2, planar_pose};
+use super::MessageError;
+use crate::math::{Pose2, PoseError, planar_pose};
 
 /// `builtin_interfaces/msg/Time`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -185,28 +186,22 @@ pub struct TfMessage {
 
 /// Decodes a CDR message, refusing encapsulations the `cdr` crate does not
 /// read (XCDR2 and other extended representations) with their name.
-pub fn decode<'de, T: Deserialize<'de>>(data: &[u8]) -> Result<T, String> {
+pub fn decode<'de, T: Deserialize<'de>>(data: &[u8]) -> Result<T, MessageError> {
     let Some(header) = data.get(..2) else {
-        return Err("the message is shorter than the CDR encapsulation header".to_string());
+        return Err(MessageError::CdrHeader);
     };
     match header {
         [0, 0] | [0, 1] => {}
-        [0, 2] | [0, 3] => {
-            return Err("parameter-list CDR (PL_CDR) is not a ROS 2 message encoding".to_string());
-        }
-        [0, id @ 6..=11] => {
-            return Err(format!(
-                "the message uses XCDR2 (representation id {id:#04x}), which umbmark cannot decode; record with plain CDR (XCDR1)"
-            ));
-        }
-        other => return Err(format!("unknown CDR representation id {other:02x?}")),
+        [0, 2] | [0, 3] => return Err(MessageError::ParameterList),
+        [0, id @ 6..=11] => return Err(MessageError::Xcdr2(*id)),
+        other => return Err(MessageError::Representation([other[0], other[1]])),
     }
-    cdr::deserialize(data).map_err(|e| format!("CDR decoding failed: {e}"))
+    cdr::deserialize(data).map_err(|e| MessageError::Cdr(e.to_string()))
 }
 
 /// The planar pose of a ROS pose, with the quaternion normalised (rejected
 /// when near zero) and non-finite values refused.
-pub fn planar(position: &Vector3, q: &Quaternion) -> Result<Pose2, String> {
+pub fn planar(position: &Vector3, q: &Quaternion) -> Result<Pose2, PoseError> {
     planar_pose([position.x, position.y], [q.x, q.y, q.z, q.w])
 }
 
@@ -278,7 +273,7 @@ struct TopicMetadata {
 }
 
 /// Reads a rosbag2 folder's `metadata.yaml`.
-pub fn bag_info(folder: &Path, text: &str) -> Result<BagInfo, String> {
+pub(super) fn bag_info(folder: &Path, text: &str) -> Result<BagInfo, String> {
     let file: MetadataFile = serde_yaml_ng::from_str(text).map_err(|e| e.to_string())?;
     let bag = file.rosbag2_bagfile_information;
     if bag.storage_identifier != "mcap" {
@@ -429,13 +424,16 @@ mod tests {
     #[test]
     fn xcdr2_and_short_messages_are_refused_by_name() {
         let e = decode::<Odometry>(&[0, 7, 0, 0, 1, 2, 3]).unwrap_err();
-        assert!(e.contains("XCDR2"), "{e}");
-        assert!(decode::<Odometry>(&[0]).unwrap_err().contains("shorter"));
-        assert!(
-            decode::<Odometry>(&[0, 1, 0, 0, 1])
-                .unwrap_err()
-                .contains("CDR decoding failed")
+        assert_eq!(e, MessageError::Xcdr2(7));
+        assert!(e.to_string().contains("XCDR2"), "{e}");
+        assert_eq!(
+            decode::<Odometry>(&[0]).unwrap_err(),
+            MessageError::CdrHeader
         );
+        assert!(matches!(
+            decode::<Odometry>(&[0, 1, 0, 0, 1]).unwrap_err(),
+            MessageError::Cdr(_)
+        ));
     }
 
     #[test]

@@ -58,12 +58,12 @@ pub enum OutputError {
     #[error(transparent)]
     Calibrate(#[from] crate::calibrate::CalibrateError),
     /// A figure could not be drawn.
-    #[error("cannot draw {figure}: {reason}")]
+    #[error("cannot draw {figure}: {source}")]
     Render {
         /// The figure.
         figure: String,
         /// What the plotting library said.
-        reason: String,
+        source: crate::report::plots::PlotError,
     },
 }
 

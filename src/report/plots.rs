@@ -21,10 +21,15 @@ const TRUTH: RGBColor = RGBColor(40, 170, 70);
 const RAW: RGBColor = RGBColor(220, 50, 40);
 const CORRECTED: RGBColor = RGBColor(50, 100, 230);
 
-type PlotResult<T> = Result<T, String>;
+/// The plotting library could not draw a figure.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct PlotError(String);
 
-fn err(e: impl std::fmt::Display) -> String {
-    format!("cannot draw the figure: {e}")
+type PlotResult<T> = Result<T, PlotError>;
+
+fn err(e: impl std::fmt::Display) -> PlotError {
+    PlotError(e.to_string())
 }
 
 /// A square range holding every point, with a margin, for an equal-aspect plot.

@@ -13,7 +13,12 @@
 //! stay proportional, so the true path is an exact circular arc: no
 //! integration error enters the truth.
 
+mod parameters;
 pub mod write;
+
+pub use parameters::{
+    LapSpec, PARAMETERS, Parameter, ParameterKind, Range, SimConfig, SimError, parse_laps,
+};
 
 use std::f64::consts::PI;
 
@@ -27,197 +32,6 @@ use crate::{
     math::{Pose2, heading_rad, interpolate, pose2},
     samples::{EncoderSample, PoseSample},
 };
-
-/// One lap of the program.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct LapSpec {
-    /// Direction of the lap.
-    pub direction: Direction,
-    /// Whether 10 bumps lie under the inside wheel on the first leg.
-    #[serde(default)]
-    pub bumps: bool,
-}
-
-/// Parses a lap program such as `5cw,5ccw` or `cw,ccw,2cw+bumps`.
-pub fn parse_laps(program: &str) -> Result<Vec<LapSpec>, String> {
-    let mut laps = Vec::new();
-    for item in program.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (body, bumps) = match item.strip_suffix("+bumps") {
-            Some(body) => (body, true),
-            None => (item, false),
-        };
-        let digits = body.chars().take_while(char::is_ascii_digit).count();
-        let count = if digits == 0 {
-            1
-        } else {
-            body[..digits]
-                .parse::<usize>()
-                .map_err(|e| format!("{item:?}: {e}"))?
-        };
-        let direction = match &body[digits..] {
-            "cw" => Direction::Cw,
-            "ccw" => Direction::Ccw,
-            other => {
-                return Err(format!(
-                    "{item:?}: expected cw or ccw, optionally with a count and +bumps, got {other:?}"
-                ));
-            }
-        };
-        laps.extend(std::iter::repeat_n(LapSpec { direction, bumps }, count));
-    }
-    if laps.is_empty() {
-        return Err("the lap program is empty".to_string());
-    }
-    Ok(laps)
-}
-
-/// Defines the simulator's parameters once: [`SimConfig`] (its fields,
-/// documented, and their defaults) and [`PARAMETERS`], from which the
-/// command line makes a flag for each.
-macro_rules! sim_parameters {
-    ($( $(#[doc = $doc:literal])+ $name:ident : $ty:ty = $default:expr, )*) => {
-        /// Everything the simulator needs. Every field has a default, so a
-        /// TOML file may set any subset.
-        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-        #[serde(default, deny_unknown_fields)]
-        pub struct SimConfig {
-            $( $(#[doc = $doc])+ pub $name: $ty, )*
-        }
-
-        impl Default for SimConfig {
-            fn default() -> Self {
-                Self { $( $name: $default, )* }
-            }
-        }
-
-        /// Every parameter of [`SimConfig`]: its key (the TOML key, and
-        /// the flag with dashes), what it is, and how it is written.
-        pub const PARAMETERS: &[Parameter] = &[
-            $( Parameter {
-                key: stringify!($name),
-                help: concat!($($doc),+),
-                kind: <$ty as HasKind>::KIND,
-            }, )*
-        ];
-    };
-}
-
-/// How a simulator parameter is written on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ParameterKind {
-    /// A number.
-    Number,
-    /// A whole number.
-    Integer,
-    /// Text.
-    Text,
-    /// A switch: present means true.
-    Switch,
-    /// A pose: `x,y,heading` (m, m, rad).
-    Pose,
-}
-
-/// One parameter of the simulator.
-#[derive(Debug, Clone, Copy)]
-pub struct Parameter {
-    /// The TOML key; the flag is `--` and the key with dashes.
-    pub key: &'static str,
-    /// What it is (the field's documentation).
-    pub help: &'static str,
-    /// How it is written.
-    pub kind: ParameterKind,
-}
-
-trait HasKind {
-    const KIND: ParameterKind;
-}
-
-macro_rules! kinds {
-    ($($ty:ty => $kind:ident),* $(,)?) => {
-        $(impl HasKind for $ty {
-            const KIND: ParameterKind = ParameterKind::$kind;
-        })*
-    };
-}
-
-kinds!(
-    f64 => Number,
-    Option<f64> => Number,
-    i64 => Integer,
-    u64 => Integer,
-    Option<u32> => Integer,
-    String => Text,
-    bool => Switch,
-    [f64; 3] => Pose,
-);
-
-sim_parameters! {
-    /// Nominal wheelbase b, m.
-    wheelbase_m: f64 = 0.34,
-    /// Nominal wheel diameter D, m.
-    wheel_diameter_m: f64 = 0.15,
-    /// Encoder counts per wheel revolution.
-    ticks_per_rev: f64 = 8192.0,
-    /// Side L of the square, m.
-    square_side_m: f64 = 4.0,
-    /// Width of the encoder counters in bits; counts wrap modulo `2^bits`.
-    counter_bits: Option<u32> = None,
-    /// Count of both encoders at the start.
-    initial_ticks: i64 = 0,
-    /// True `E_d = D_R / D_L`.
-    e_d: f64 = 1.0,
-    /// True `E_b = b_actual / b_nominal`.
-    e_b: f64 = 1.0,
-    /// True scale error `E_s = (D_R + D_L) / 2 / D_nominal`.
-    e_s: f64 = 1.0,
-    /// The laps, e.g. `5cw,5ccw` or `cw,ccw+bumps`.
-    laps: String = "5cw,5ccw".to_string(),
-    /// Cruise speed on the legs, m/s.
-    speed_mps: f64 = 0.5,
-    /// Cruise turn rate at the corners, deg/s.
-    turn_rate_dps: f64 = 60.0,
-    /// Acceleration of each wheel, m/s^2.
-    accel_mps2: f64 = 0.5,
-    /// Encoder sample rate, Hz.
-    encoder_hz: f64 = 100.0,
-    /// Ground-truth sample rate, Hz.
-    ground_truth_hz: f64 = 30.0,
-    /// Standard deviation of the ground truth's position noise, m.
-    ground_truth_noise_m: f64 = 0.0,
-    /// Standard deviation of the ground truth's heading noise, rad.
-    ground_truth_noise_rad: f64 = 0.0,
-    /// Relative standard deviation of each wheel's true travel per leg (slip).
-    slip_per_leg: f64 = 0.0,
-    /// Relative standard deviation of each wheel's true travel per turn (slip).
-    slip_per_turn: f64 = 0.0,
-    /// Random wheel noise `k_r` of the per-wheel model: the variance of the
-    /// right wheel's true travel about what its encoder counts grows by
-    /// `k_r |ds|` (a random walk along the travel), m.
-    wheel_noise_right_m: f64 = 0.0,
-    /// Random wheel noise `k_l` of the left wheel, m.
-    wheel_noise_left_m: f64 = 0.0,
-    /// Ground progress lost by the wheel at each bump, m.
-    bump_loss_m: f64 = 0.002,
-    /// Pause at each corner, before and after the turn, s.
-    corner_pause_s: f64 = 0.0,
-    /// Rest after each lap (and after carrying), s.
-    lap_pause_s: f64 = 2.0,
-    /// Where in an encoder period each lap sets off, as a share of the
-    /// period (0 to 1): motion then starts between two samples (and, as the
-    /// motion's length is not a whole number of periods, stops between
-    /// two). Unset: each lap sets off when the rest before it ends.
-    motion_phase: Option<f64> = None,
-    /// Carry the robot back to the start pose between laps (encoders stand still).
-    carry_back: bool = false,
-    /// How long carrying takes, s.
-    carry_s: f64 = 5.0,
-    /// Start pose in the world frame: x (m), y (m), heading (rad).
-    start_pose: [f64; 3] = [0.0, 0.0, 0.0],
-    /// Time of the first sample, ns since the Unix epoch.
-    start_time_ns: i64 = 1_767_225_600_000_000_000, // 2026-01-01T00:00:00Z
-    /// Seed of the random numbers.
-    seed: u64 = 1,
-}
 
 /// The true parameters of a simulated robot.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -622,62 +436,9 @@ impl Builder<'_> {
     }
 }
 
-/// Validates a configuration and returns the laps it drives.
-fn check(config: &SimConfig) -> Result<Vec<LapSpec>, String> {
-    let positive = [
-        ("wheelbase_m", config.wheelbase_m),
-        ("wheel_diameter_m", config.wheel_diameter_m),
-        ("ticks_per_rev", config.ticks_per_rev),
-        ("square_side_m", config.square_side_m),
-        ("e_d", config.e_d),
-        ("e_b", config.e_b),
-        ("e_s", config.e_s),
-        ("speed_mps", config.speed_mps),
-        ("turn_rate_dps", config.turn_rate_dps),
-        ("accel_mps2", config.accel_mps2),
-        ("encoder_hz", config.encoder_hz),
-        ("ground_truth_hz", config.ground_truth_hz),
-        ("carry_s", config.carry_s),
-    ];
-    for (key, value) in positive {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(format!("{key} must be a positive number, got {value}"));
-        }
-    }
-    let non_negative = [
-        ("ground_truth_noise_m", config.ground_truth_noise_m),
-        ("ground_truth_noise_rad", config.ground_truth_noise_rad),
-        ("slip_per_leg", config.slip_per_leg),
-        ("slip_per_turn", config.slip_per_turn),
-        ("wheel_noise_right_m", config.wheel_noise_right_m),
-        ("wheel_noise_left_m", config.wheel_noise_left_m),
-        ("bump_loss_m", config.bump_loss_m),
-        ("corner_pause_s", config.corner_pause_s),
-        ("lap_pause_s", config.lap_pause_s),
-    ];
-    for (key, value) in non_negative {
-        if !(value.is_finite() && value >= 0.0) {
-            return Err(format!("{key} must be zero or positive, got {value}"));
-        }
-    }
-    if let Some(phase) = config.motion_phase
-        && !(0.0..1.0).contains(&phase)
-    {
-        return Err(format!(
-            "motion_phase must be from 0 to less than 1, got {phase}"
-        ));
-    }
-    if let Some(bits) = config.counter_bits
-        && !(2..=63).contains(&bits)
-    {
-        return Err(format!("counter_bits must be from 2 to 63, got {bits}"));
-    }
-    parse_laps(&config.laps)
-}
-
 /// Runs the simulation.
-pub fn simulate(config: &SimConfig) -> Result<Simulation, String> {
-    let laps = check(config)?;
+pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
+    let laps = parameters::check(config)?;
     let mean_diameter_m = config.e_s * config.wheel_diameter_m;
     let truth = Truth {
         e_d: config.e_d,
