@@ -1,16 +1,17 @@
 //! umbmark calibrates the odometry of differential-drive robots from MCAP
 //! recordings of the UMBmark test (Borenstein & Feng, 1996).
 //!
-//! The pipeline, one module per stage:
+//! The pipeline, one module per stage (`ARCHITECTURE.md` has them all):
 //!
 //! ```text
-//! read  ->  odometry  ->  laps  ->  umbmark  ->  report
-//!  |                                            \-> write (MCAP out)
-//!  \ (MCAP in)
+//! input  ->  odometry, laps  ->  calibrate  ->  report
+//! (MCAP in)                      |             \-> output (files, MCAP out)
+//!                                recording -> assemble -> UMBmark -> read back -> figures
 //! ```
 //!
-//! [`calibrate`] runs the stages over recordings; [`simulate`] makes
-//! recordings with known truth.
+//! [`calibrate::calibrate`] runs the stages over the recordings of one run;
+//! [`batch`] runs batches of runs; [`simulate`] makes recordings with known
+//! truth.
 //!
 //! ```
 //! use umbmark::calibrate::umbmark::{Figures, ReturnError};
