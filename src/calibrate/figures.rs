@@ -232,7 +232,6 @@ pub fn exact_calibration<'a>(
     figures: &Figures,
     side_m: f64,
 ) -> Result<ExactCalibration, ExactError> {
-    let started = std::time::Instant::now();
     let start = WheelErrors {
         e_d: figures.e_d,
         e_b: figures.e_b,
@@ -272,18 +271,12 @@ pub fn exact_calibration<'a>(
         .zip(&fit.leave_one_out)
         .map(|((lap, track), errors)| error_with(lap, track, errors))
         .collect();
-    let exact = ExactCalibration {
+    Ok(ExactCalibration {
         figures_after: figures_of(after),
         figures_loo: figures_of(loo),
         fit,
         correction,
-    };
-    log::debug!(
-        "exact calibration of {} laps: {:.3} s",
-        laps.len(),
-        started.elapsed().as_secs_f64()
-    );
-    Ok(exact)
+    })
 }
 
 /// The extended UMBmark's figure of the bump runs against the bump-free

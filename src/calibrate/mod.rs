@@ -237,9 +237,21 @@ impl Calibration {
 pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibration> {
     let recordings: Vec<Recording> = inputs
         .par_iter()
-        .map(|input| recording::read(input, options))
+        .map(|input| {
+            timed(&format!("read {}", input.path.display()), || {
+                recording::read(input, options)
+            })
+        })
         .collect::<Result<_>>()?;
     combine(recordings)
+}
+
+/// Runs the stage `what`, logging how long it took (`-v`).
+fn timed<T>(what: &str, stage: impl FnOnce() -> T) -> T {
+    let started = std::time::Instant::now();
+    let result = stage();
+    log::info!("{what}: {:.3} s", started.elapsed().as_secs_f64());
+    result
 }
 
 /// Calibrates from the laps of `recordings` (one run, at least one).
@@ -254,7 +266,8 @@ pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
         exact: ExactOptions::default().for_laps(laps.iter().filter(|l| !l.bumps).count()),
         path_points: read_back::path_points(laps.len()),
     };
-    let (after, leave_one_out, tracks) = split_read_back(read_back::read_back(&laps, &plan)?);
+    let read_back = timed("laps read back", || read_back::read_back(&laps, &plan))?;
+    let (after, leave_one_out, tracks) = split_read_back(read_back);
     let after_refs: Vec<&AfterCorrection> = after.iter().collect();
     let after_figures = AfterFigures::of(
         &laps,
@@ -268,7 +281,9 @@ pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
         Some((fit, noise)) => (Some(fit), noise.into_iter().map(Some).collect()),
         None => (None, vec![None; laps.len()]),
     };
-    let exact = figures::exact_calibration(robot, &laps, tracks, &umbmark.figures, square_side_m);
+    let exact = timed("exact calibration", || {
+        figures::exact_calibration(robot, &laps, tracks, &umbmark.figures, square_side_m)
+    });
     let nonsystematic = figures::nonsystematic(&laps, &umbmark.figures);
     let laps = laps
         .into_iter()

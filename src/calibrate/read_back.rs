@@ -62,17 +62,10 @@ pub struct ReadBack {
 
 /// Reads every lap back once, in parallel.
 pub fn read_back(laps: &[MeasuredLap], plan: &ReadBackPlan) -> Result<Vec<ReadBack>> {
-    let started = std::time::Instant::now();
-    let read_back = laps
-        .par_iter()
+    laps.par_iter()
         .enumerate()
         .map(|(i, lap)| read_back_lap(lap, plan, plan.leave_one_out.as_ref().and_then(|p| p[i])))
-        .collect::<Result<_>>()?;
-    log::debug!(
-        "laps read back (corrected, covariance, plotted paths, leave-one-out, tracks): {:.3} s",
-        started.elapsed().as_secs_f64()
-    );
-    Ok(read_back)
+        .collect()
 }
 
 fn read_back_lap(

@@ -197,6 +197,18 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
             });
         }
     }
+    log::debug!(
+        "{}: encoders {} ({:?}, {} messages), ground truth {} ({:?}, {} messages); {} laps, {} skipped",
+        input.path.display(),
+        selection.encoders.topic,
+        selection.encoders.kind,
+        stats.encoder_messages,
+        selection.ground_truth.topic,
+        selection.ground_truth.kind,
+        stats.pose_messages,
+        laps.len(),
+        skipped.len(),
+    );
     Ok(Recording {
         input: input.clone(),
         robot,
