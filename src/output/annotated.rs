@@ -21,7 +21,7 @@ use prost::Message;
 
 use crate::{
     calibrate::umbmark::Correction,
-    calibrate::{Calibration, Recording, lap_ellipses, lap_paths_over},
+    calibrate::{Calibration, Lap, Recording, lap_ellipses, lap_paths_over},
     config::RobotParams,
     input::clean::{CleanOptions, EncoderCleaner},
     input::{self, DecodeOptions, SampleDecoder, SelectedChannel},
@@ -424,10 +424,58 @@ pub fn write_calibrated(
         options,
     );
 
+    let messages = scene_messages(
+        calibration,
+        &laps,
+        &frame_id,
+        input.summary.start_time_ns.unwrap_or(0),
+    );
+    // What the input could not give is in the calibration's warnings already.
+    copy_with_odometry(
+        &input.input.path,
+        all_inputs,
+        destination,
+        OdometrySource {
+            encoders: &input.selection.encoders,
+            decode: calibration.run.robot.decode_options(),
+            frame_id,
+            streams,
+        },
+        Additions {
+            channels: vec![
+                (LAPS_TOPIC, NewSchema::foxglove::<SceneUpdate>()),
+                (CALIBRATION_TOPIC, NewSchema::calibration()),
+            ],
+            messages,
+            metadata: Some((
+                CALIBRATION_RECORD.to_string(),
+                render::calibration_metadata(calibration),
+            )),
+            attachment: Some((
+                REPORT_ATTACHMENT.to_string(),
+                report_json.as_bytes().to_vec(),
+            )),
+        },
+    )
+    .map(|(path, _)| path)
+}
+
+/// The messages of the laps scene (each lap at its end, the centres of
+/// gravity after the last) and the calibration message (at `first_time`,
+/// the recording's start), for the copy holding `laps` (numbered in the
+/// run).
+fn scene_messages<'a>(
+    calibration: &'a Calibration,
+    laps: &[(usize, &'a Lap)],
+    frame_id: &str,
+    first_time: u64,
+) -> Vec<Pending<'a>> {
+    let nominal = OdometryParams::nominal(&calibration.run.robot);
+    let corrected = calibration.corrected_params();
     let noise = calibration.wheel_noise.as_ref().map(|fit| fit.noise);
     let mut messages: Vec<Pending<'_>> = Vec::new();
-    for &(index, lap) in &laps {
-        let frame_id = frame_id.clone();
+    for &(index, lap) in laps {
+        let frame_id = frame_id.to_string();
         messages.push(Pending {
             log_time_ns: log_time(lap.measured.window.end_time_ns),
             channel: 0,
@@ -467,7 +515,7 @@ pub fn write_calibrated(
     let centres = encode(&render::centres_entity(
         calibration,
         &lap_refs,
-        &frame_id,
+        frame_id,
         last_end,
     ));
     messages.push(Pending {
@@ -475,7 +523,6 @@ pub fn write_calibrated(
         channel: 0,
         data: Box::new(move || Ok(centres)),
     });
-    let first_time = input.summary.start_time_ns.unwrap_or(0);
     let message = encode(&render::calibration_message(
         calibration,
         i64::try_from(first_time).unwrap_or(0),
@@ -485,34 +532,7 @@ pub fn write_calibrated(
         channel: 1,
         data: Box::new(move || Ok(message)),
     });
-    // What the input could not give is in the calibration's warnings already.
-    copy_with_odometry(
-        &input.input.path,
-        all_inputs,
-        destination,
-        OdometrySource {
-            encoders: &input.selection.encoders,
-            decode: calibration.run.robot.decode_options(),
-            frame_id,
-            streams,
-        },
-        Additions {
-            channels: vec![
-                (LAPS_TOPIC, NewSchema::foxglove::<SceneUpdate>()),
-                (CALIBRATION_TOPIC, NewSchema::calibration()),
-            ],
-            messages,
-            metadata: Some((
-                CALIBRATION_RECORD.to_string(),
-                render::calibration_metadata(calibration),
-            )),
-            attachment: Some((
-                REPORT_ATTACHMENT.to_string(),
-                report_json.as_bytes().to_vec(),
-            )),
-        },
-    )
-    .map(|(path, _)| path)
+    messages
 }
 
 /// Writes a copy of `input` with the odometry of `robot` before and after

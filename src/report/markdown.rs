@@ -22,8 +22,17 @@ fn deg(rad: f64) -> String {
 
 /// Writes the Markdown report of a run named `name`.
 pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
-    let u = &report.umbmark;
-    let c = &report.correction;
+    header(report, name, out)?;
+    result(report, out)?;
+    exact(report, out)?;
+    random_error(report, out)?;
+    centres(report, out)?;
+    laps(report, out)?;
+    Ok(())
+}
+
+/// The title, the inputs and the robot.
+fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
     let r = &report.robot;
     writeln!(out, "# UMBmark calibration: {name}\n")?;
     for input in &report.input {
@@ -42,7 +51,14 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             ""
         }
     )?;
+    Ok(())
+}
 
+/// The headline figures before and after correction.
+fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    let u = &report.umbmark;
+    let c = &report.correction;
+    let r = &report.robot;
     writeln!(out, "## Result\n")?;
     writeln!(out, "| | before | after correction |")?;
     writeln!(out, "|---|---:|---:|")?;
@@ -128,7 +144,12 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             n.runs
         )?;
     }
+    Ok(())
+}
 
+/// The exact calibration next to UMBmark's.
+fn exact(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    let u = &report.umbmark;
     writeln!(out, "## Exact calibration\n")?;
     let x = &report.exact;
     match (&x.refused, x.errors, x.standard_errors, x.correction) {
@@ -183,7 +204,11 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         }
         _ => writeln!(out, "None: {}.\n", x.refused.as_deref().unwrap_or("no fit"))?,
     }
+    Ok(())
+}
 
+/// The wheel noise and the laps inside their ellipses.
+fn random_error(report: &Report, out: &mut impl Write) -> io::Result<()> {
     if let Some(noise) = &report.random_error {
         writeln!(out, "## Random error\n")?;
         writeln!(
@@ -197,7 +222,12 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             noise.share_inside_95 * 100.0
         )?;
     }
+    Ok(())
+}
 
+/// Each direction's centre of gravity before and after correction.
+fn centres(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    let u = &report.umbmark;
     writeln!(out, "## Centres of gravity\n")?;
     writeln!(
         out,
@@ -227,7 +257,11 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
         "{}\n",
         row(Direction::Ccw, &u.ccw, &report.after_correction.ccw)
     )?;
+    Ok(())
+}
 
+/// Every lap, the skipped stretches and the warnings; the closing note.
+fn laps(report: &Report, out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "## Laps\n")?;
     writeln!(
         out,

@@ -197,32 +197,7 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
             for (direction, color, cg) in
                 [(Direction::Cw, CW, &a.cw), (Direction::Ccw, CCW, &a.ccw)]
             {
-                let outlines: Vec<Vec<(f64, f64)>> = laps
-                    .iter()
-                    .filter(|l| l.direction == direction)
-                    .filter_map(|l| l.ellipse_95)
-                    .map(|e| {
-                        let mut points: Vec<(f64, f64)> = e
-                            .outline(nalgebra::Point2::new(cg.x_cg_m, cg.y_cg_m), 0.0, 72)
-                            .into_iter()
-                            .map(|p| (p.x * 1e3, p.y * 1e3))
-                            .collect();
-                        points.extend(points.first().copied());
-                        points
-                    })
-                    .collect();
-                let style = color.mix(0.6).stroke_width(1);
-                let drawn = chart
-                    .draw_series(outlines.into_iter().map(|o| PathElement::new(o, style)))
-                    .map_err(err)?;
-                if laps
-                    .iter()
-                    .any(|l| l.direction == direction && l.ellipse_95.is_some())
-                {
-                    drawn
-                        .label(format!("{direction}: predicted 95% ellipses"))
-                        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], style));
-                }
+                draw_ellipses(chart, &laps, direction, color, cg)?;
             }
             for (centre, color, label) in centres {
                 chart
@@ -238,6 +213,42 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
             Ok(())
         },
     )
+}
+
+/// The predicted 95% ellipses of the `direction` laps, each about the
+/// centre of gravity `cg`, in mm.
+fn draw_ellipses(
+    chart: &mut Chart<'_, '_>,
+    laps: &[&crate::report::json::LapReport],
+    direction: Direction,
+    color: RGBColor,
+    cg: &crate::calibrate::umbmark::DirectionFigures,
+) -> PlotResult<()> {
+    let outlines: Vec<Vec<(f64, f64)>> = laps
+        .iter()
+        .filter(|l| l.direction == direction)
+        .filter_map(|l| l.ellipse_95)
+        .map(|e| {
+            let mut points: Vec<(f64, f64)> = e
+                .outline(nalgebra::Point2::new(cg.x_cg_m, cg.y_cg_m), 0.0, 72)
+                .into_iter()
+                .map(|p| (p.x * 1e3, p.y * 1e3))
+                .collect();
+            points.extend(points.first().copied());
+            points
+        })
+        .collect();
+    let any = !outlines.is_empty();
+    let style = color.mix(0.6).stroke_width(1);
+    let drawn = chart
+        .draw_series(outlines.into_iter().map(|o| PathElement::new(o, style)))
+        .map_err(err)?;
+    if any {
+        drawn
+            .label(format!("{direction}: predicted 95% ellipses"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], style));
+    }
+    Ok(())
 }
 
 /// The true, raw and corrected paths of the laps, each in its start frame.
