@@ -56,7 +56,7 @@ fn a_batch_with_one_broken_recording_reports_the_others_and_exits_3() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(output.status.code(), Some(3), "{}", text(&output.stderr));
+    common::assert_exit(&output, 3);
     let stderr = text(&output.stderr);
     assert!(stderr.contains("broken.mcap"), "{stderr}");
     let summary = json(&out.join("summary.json"));
@@ -103,7 +103,7 @@ fn group_pools_the_laps_of_all_inputs_into_one_run() {
     ];
     args.extend(paths.iter().map(String::as_str));
     let output = umbmark(&args);
-    assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+    common::assert_exit(&output, 0);
     let report = json(&out.join("robot7/report.json"));
     assert_eq!(report["input"].as_array().unwrap().len(), 10);
     assert_eq!(report["umbmark"]["cw"]["runs"], 5);
@@ -117,12 +117,7 @@ fn group_pools_the_laps_of_all_inputs_into_one_run() {
 fn a_folder_without_recordings_is_one_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("readme.txt"), b"nothing here").unwrap();
-    let output = umbmark(&[
-        "calibrate",
-        dir.path().to_str().unwrap(),
-        "--out",
-        dir.path().join("o").to_str().unwrap(),
-    ]);
+    let output = common::calibrate_into(dir.path(), &dir.path().join("o"));
     assert_eq!(output.status.code(), Some(1));
     let stderr = text(&output.stderr);
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
@@ -158,7 +153,7 @@ fn check_passes_at_the_threshold_and_fails_just_below_it() {
     let out = dir.path().join("out");
     // The figures themselves, from a first run.
     let first = check(&out, &[]);
-    assert_eq!(first.status.code(), Some(0), "{}", text(&first.stderr));
+    common::assert_exit(&first, 0);
     let noisy = json(&out.join("umbmark-noisy/report.json"));
     let clean = json(&out.join("umbmark-clean/report.json"));
     let worst = |f: &dyn Fn(&serde_json::Value) -> f64| f(&noisy).max(f(&clean));

@@ -9,13 +9,8 @@ use std::{path::Path, process::Command};
 fn calibrate_writes_the_report_with_the_documented_keys() {
     let out = tempfile::tempdir().unwrap();
     let fixture = common::fixture("umbmark-noisy.mcap");
-    let output = umbmark(&[
-        "calibrate",
-        fixture.to_str().unwrap(),
-        "--out",
-        out.path().to_str().unwrap(),
-    ]);
-    assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+    let output = common::calibrate_into(&fixture, out.path());
+    common::assert_exit(&output, 0);
     let stdout = text(&output.stdout);
     assert!(stdout.contains("E_max,syst"), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(
@@ -99,7 +94,7 @@ fn calibrate_with_bumps_reports_the_nonsystematic_figure() {
         "--out",
         out.path().to_str().unwrap(),
     ]);
-    assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+    common::assert_exit(&output, 0);
     let report: serde_json::Value = serde_json::from_slice(
         &std::fs::read(out.path().join("umbmark-noisy/report.json")).unwrap(),
     )
@@ -127,12 +122,7 @@ fn usage_errors_exit_2_and_bad_files_exit_1() {
         (&not_mcap, "is not an MCAP file"),
         (&empty, "the file is empty"),
     ] {
-        let output = umbmark(&[
-            "calibrate",
-            path.to_str().unwrap(),
-            "--out",
-            dir.path().to_str().unwrap(),
-        ]);
+        let output = common::calibrate_into(path, dir.path());
         assert_eq!(output.status.code(), Some(1));
         let stderr = text(&output.stderr);
         assert!(
@@ -206,7 +196,7 @@ fn info_searches_folders_and_keeps_an_entry_for_what_it_cannot_read() {
         folder.to_str().unwrap(),
         missing.to_str().unwrap(),
     ]);
-    assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+    common::assert_exit(&output, 1);
     let info: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let entries = info.as_array().unwrap();
     assert_eq!(entries.len(), 7, "six runs and the missing file");
@@ -274,12 +264,7 @@ fn info_reads_every_layout_variant_and_calibrate_refuses_them() {
             assert_eq!(summary["metadata"].as_array().unwrap().len(), 1, "{name}");
             assert_eq!(summary["channels"].as_array().unwrap().len(), 2, "{name}");
         }
-        let output = umbmark(&[
-            "calibrate",
-            path.to_str().unwrap(),
-            "--out",
-            out.path().to_str().unwrap(),
-        ]);
+        let output = common::calibrate_into(path, out.path());
         assert_eq!(output.status.code(), Some(1), "{name}");
         let stderr = text(&output.stderr);
         assert!(
@@ -310,7 +295,7 @@ fn fixtures_regenerate_byte_identically() {
             "--out",
             dir.path().to_str().unwrap(),
         ]);
-        assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+        common::assert_exit(&output, 0);
         assert!(
             same_bytes(&committed, &fresh),
             "{} differs from a fresh run",
@@ -355,7 +340,7 @@ fn simulate_prints_the_truth_as_json() {
         "--config",
         config.to_str().unwrap(),
     ]);
-    assert_eq!(both.status.code(), Some(0), "{}", text(&both.stderr));
+    common::assert_exit(&both, 0);
     let printed: serde_json::Value = serde_json::from_slice(&both.stdout).unwrap();
     assert_eq!(printed["truth"]["laps"].as_array().unwrap().len(), 1);
     assert!(dir.path().join("both.mcap").is_file());
@@ -404,13 +389,8 @@ fn a_stretch_that_is_not_a_lap_gives_exit_3_and_is_listed() {
     };
     // Stop the recording in the middle of the last lap.
     let path = write_cut(dir.path(), "cut.mcap", &config, 0.9);
-    let output = umbmark(&[
-        "calibrate",
-        path.to_str().unwrap(),
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
-    assert_eq!(output.status.code(), Some(3), "{}", text(&output.stderr));
+    let output = common::calibrate_into(&path, dir.path());
+    common::assert_exit(&output, 3);
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("cut/report.json")).unwrap())
             .unwrap();
@@ -444,12 +424,7 @@ fn a_direction_without_laps_is_an_error() {
         ..Default::default()
     };
     let (_, path) = common::simulated(dir.path(), "cw-only.mcap", &config);
-    let output = umbmark(&[
-        "calibrate",
-        path.to_str().unwrap(),
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let output = common::calibrate_into(&path, dir.path());
     assert_eq!(output.status.code(), Some(1));
     let stderr = text(&output.stderr);
     assert!(
@@ -483,7 +458,7 @@ fn the_report_does_not_depend_on_the_scheduling() {
             .args(["--out", out.to_str().unwrap()])
             .output()
             .unwrap();
-        assert_eq!(output.status.code(), Some(0), "{}", text(&output.stderr));
+        common::assert_exit(&output, 0);
         reports.push((
             std::fs::read(out.join("umbmark-noisy/report.json")).unwrap(),
             std::fs::read(out.join("umbmark-clean/report.json")).unwrap(),

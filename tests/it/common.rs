@@ -131,3 +131,18 @@ pub fn assert_agrees(calibration: &Calibration, expected: &serde_json::Value, na
     close(f.e_max_syst_m, number(&u["e_max_syst_m"]), "E_max,syst");
     laps.len()
 }
+
+/// Runs `umbmark calibrate INPUT --out OUT`.
+pub fn calibrate_into(input: &Path, out: &Path) -> Output {
+    umbmark(&[
+        "calibrate",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+/// Asserts the exit code of a run of the binary, showing its stderr if not.
+pub fn assert_exit(output: &Output, code: i32) {
+    assert_eq!(output.status.code(), Some(code), "{}", text(&output.stderr));
+}

@@ -40,12 +40,7 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
 /// must hold; returns the exit code and stderr.
 fn run_and_check(input: &Path, out: &Path) -> (i32, String) {
     let before = std::fs::read(input).unwrap();
-    let output = umbmark(&[
-        "calibrate",
-        input.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let output = common::calibrate_into(input, out);
     let stderr = text(&output.stderr);
     let code = output.status.code().expect("exited, not killed");
     assert!(
@@ -385,7 +380,7 @@ fn an_output_path_equal_to_an_input_is_refused() {
         "--out",
         dir.path().to_str().unwrap(),
     ]);
-    assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+    common::assert_exit(&output, 1);
     assert!(
         text(&output.stderr).contains("it is one of the inputs"),
         "{}",

@@ -178,12 +178,7 @@ fn info_calibrate_check_and_correct_work_on_ros2_inputs() {
         "--out",
         dir.path().join("corrected").to_str().unwrap(),
     ]);
-    assert_eq!(
-        corrected.status.code(),
-        Some(0),
-        "{}",
-        text(&corrected.stderr)
-    );
+    common::assert_exit(&corrected, 0);
     let copy = dir
         .path()
         .join("corrected/short-odometry/short-odometry.umbmark.mcap");

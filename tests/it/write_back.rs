@@ -25,18 +25,8 @@ fn calibrate_writes_the_input_plus_the_new_channels_byte_identically_each_time()
     let mut outputs = Vec::new();
     for run in ["a", "b"] {
         let out = dir.path().join(run);
-        let output = umbmark(&[
-            "calibrate",
-            fixture.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(
-            output.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&output.stderr)
-        );
+        let output = common::calibrate_into(&fixture, &out);
+        common::assert_exit(&output, 0);
         outputs.push(out.join("umbmark-clean/umbmark-clean.umbmark.mcap"));
     }
     assert_eq!(
@@ -138,12 +128,7 @@ fn correct_applies_an_earlier_calibration_to_another_recording() {
         "--out",
         out.join("corrected").to_str().unwrap(),
     ]);
-    assert_eq!(
-        output.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    common::assert_exit(&output, 0);
     let written = out.join("corrected/umbmark-bumps/umbmark-bumps.umbmark.mcap");
     let t = topics(&written);
     assert_eq!(t["/umbmark/odometry/raw"], t["/wheel_encoders"]);
@@ -205,12 +190,7 @@ fn correct_applies_an_earlier_calibration_to_another_recording() {
 fn a_written_copy_calibrates_like_its_input() {
     let dir = tempfile::tempdir().unwrap();
     let fixture = common::fixture("umbmark-carried.mcap");
-    let output = umbmark(&[
-        "calibrate",
-        fixture.to_str().unwrap(),
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let output = common::calibrate_into(&fixture, dir.path());
     assert_eq!(output.status.code(), Some(0));
     let copy = dir
         .path()
@@ -304,18 +284,8 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let output = umbmark(&[
-        "calibrate",
-        path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(
-        output.status.code(),
-        Some(0),
-        "{}",
-        common::text(&output.stderr)
-    );
+    let output = common::calibrate_into(&path, &out);
+    common::assert_exit(&output, 0);
     let written = out.join("run/run.umbmark.mcap");
     let summary = input::quick_summary(&written).unwrap();
     let selection = input::select_channels(
@@ -374,12 +344,7 @@ fn correct_takes_folders_as_calibrate_does() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(
-        calibrated.status.code(),
-        Some(0),
-        "{}",
-        common::text(&calibrated.stderr)
-    );
+    common::assert_exit(&calibrated, 0);
     let output = umbmark(&[
         "correct",
         "--calibration",
@@ -388,12 +353,7 @@ fn correct_takes_folders_as_calibrate_does() {
         "--out",
         out.join("corrected").to_str().unwrap(),
     ]);
-    assert_eq!(
-        output.status.code(),
-        Some(0),
-        "{}",
-        common::text(&output.stderr)
-    );
+    common::assert_exit(&output, 0);
     for run in 1..=6 {
         let copy = out.join(format!("corrected/run-{run:02}/run-{run:02}.umbmark.mcap"));
         assert!(copy.is_file(), "{}", copy.display());
