@@ -215,21 +215,17 @@ impl fmt::Display for Range {
 
 /// A threshold that cannot be set.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum ThresholdError {
     /// No threshold has this key.
     #[error("unknown threshold {key} (known: {})", THRESHOLDS.map(|t| t.key).join(", "))]
-    Unknown {
-        /// The key.
-        key: String,
-    },
+    Unknown { key: String },
     /// The limit is outside the threshold's range.
     #[error("{key} = {limit}: must be {range}")]
     OutOfRange {
-        /// The threshold.
         key: &'static str,
-        /// The limit.
         limit: f64,
-        /// Its range.
         range: Range,
     },
 }

@@ -56,11 +56,12 @@ impl fmt::Display for Source {
 
 /// A bad or missing parameter.
 #[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum ConfigError {
     /// A required key was found nowhere.
     #[error("missing robot parameter {key} (looked in: {looked_in})")]
     Missing {
-        /// The key.
         key: &'static str,
         /// The places searched.
         looked_in: String,
@@ -68,7 +69,6 @@ pub enum ConfigError {
     /// A value is not a number, or not a sensible one.
     #[error("robot parameter {key} = {value:?} in {origin}: {reason}")]
     Invalid {
-        /// The key.
         key: String,
         /// The value as written.
         value: String,
@@ -79,12 +79,7 @@ pub enum ConfigError {
     },
     /// The TOML file is not valid TOML, or has keys umbmark does not know.
     #[error("{path}: {reason}")]
-    Toml {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        reason: String,
-    },
+    Toml { path: PathBuf, reason: String },
 }
 
 /// `pub type Result` of the config stage.

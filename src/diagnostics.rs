@@ -65,6 +65,8 @@ impl<'de> serde::Deserialize<'de> for Notice {
 
 /// Something the user of a calibrated run should know.
 #[derive(Debug, Clone, PartialEq)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum Warning {
     /// A recording ends early: its tail could not be read.
     Cut(Cut),
@@ -72,30 +74,17 @@ pub enum Warning {
     CorruptChunk(Cut),
     /// Cleaning the encoder stream dropped or repaired samples.
     Encoders {
-        /// The recording.
         input: PathBuf,
         /// What was dropped or repaired.
         problem: CleanProblem,
     },
     /// Ground-truth samples repeated the time of another and were dropped.
-    TruthDuplicates {
-        /// The recording.
-        input: PathBuf,
-        /// How many.
-        count: u64,
-    },
+    TruthDuplicates { input: PathBuf, count: u64 },
     /// JointState messages without the wheel joints were skipped.
-    JointStatesSkipped {
-        /// The recording.
-        input: PathBuf,
-        /// How many.
-        count: u64,
-    },
+    JointStatesSkipped { input: PathBuf, count: u64 },
     /// TF messages held no transform between the configured frames.
     TransformsUnresolved {
-        /// The recording.
         input: PathBuf,
-        /// How many.
         count: u64,
         /// The parent frame.
         parent: String,
@@ -104,9 +93,7 @@ pub enum Warning {
     },
     /// Messages could not be decoded and were skipped.
     Undecodable {
-        /// The recording.
         input: PathBuf,
-        /// How many.
         count: u64,
         /// Why the first could not.
         first: Option<String>,
@@ -116,7 +103,6 @@ pub enum Warning {
     LapUnsettled {
         /// The lap's number in the run, from 1.
         lap: usize,
-        /// The recording.
         input: PathBuf,
         /// The settling time, s.
         settle_s: f64,
@@ -134,7 +120,6 @@ pub enum Warning {
     },
     /// Fewer than the paper's five laps in a direction.
     FewLaps {
-        /// The direction.
         direction: Direction,
         /// How many laps it has.
         count: usize,
@@ -232,6 +217,8 @@ impl fmt::Display for Warning {
 
 /// Where a lap's rest pose could not be taken from the ground truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum TruthGap {
     /// The ground truth starts after the lap's start.
     StartsAfter,
@@ -261,6 +248,8 @@ impl fmt::Display for TruthGap {
 
 /// Why a stretch of motion is not a lap, or a lap could not be measured.
 #[derive(Debug, Clone, PartialEq)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum SkipReason {
     /// More legs and turns than a lap without the square closing.
     TooMuchMotion {
@@ -313,7 +302,6 @@ pub enum SkipReason {
     EndsEarly,
     /// A lap without ground truth at one of its ends.
     NoTruth {
-        /// The lap's direction.
         direction: Direction,
         /// At its end (else at its start).
         at_end: bool,
@@ -322,7 +310,6 @@ pub enum SkipReason {
     },
     /// A lap whose ground truth hardly moves.
     TruthStill {
-        /// The lap's direction.
         direction: Direction,
         /// The most the ground truth moved from the start, m.
         moved_m: f64,
@@ -331,7 +318,6 @@ pub enum SkipReason {
     },
     /// A lap whose samples could not be kept for the later stages.
     NotKept {
-        /// The lap's direction.
         direction: Direction,
         /// What the file system said.
         error: String,

@@ -54,6 +54,8 @@ use crate::{
 
 /// What can stop a run.
 #[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum CalibrateError {
     /// A recording could not be read.
     #[error(transparent)]
@@ -64,9 +66,7 @@ pub enum CalibrateError {
     /// The robot TOML file could not be read.
     #[error("cannot read {path}: {source}")]
     RobotFile {
-        /// The file.
         path: PathBuf,
-        /// What the operating system said.
         source: std::io::Error,
     },
     /// No lap was found in a direction.
@@ -74,7 +74,6 @@ pub enum CalibrateError {
     NoLaps {
         /// The direction without laps.
         direction: Direction,
-        /// The inputs of the run.
         inputs: String,
         /// How many stretches were skipped.
         skipped: usize,
@@ -89,19 +88,12 @@ pub enum CalibrateError {
     /// A damaged recording, with `--strict`.
     #[error("{path} is damaged (--strict makes this an error): {}", .problems.join("; "))]
     Damaged {
-        /// The recording.
         path: PathBuf,
-        /// What is wrong.
         problems: Vec<String>,
     },
     /// The recordings of one run describe different robots.
     #[error("{path} has other robot parameters than {first}: one run must be one robot")]
-    MixedRobots {
-        /// The first recording.
-        first: PathBuf,
-        /// The one that differs.
-        path: PathBuf,
-    },
+    MixedRobots { first: PathBuf, path: PathBuf },
 }
 
 fn skipped_note(skipped: usize, first: &Option<SkipReason>, notes: &[Warning]) -> String {

@@ -135,7 +135,7 @@ impl From<&TopicArgs> for SelectOptions {
 #[derive(Debug, Args)]
 pub struct ExportArgs {
     /// Highest rate of the odometry channels written, Hz (integration uses every sample).
-    #[arg(long, value_name = "HZ", default_value_t = 100.0, value_parser = positive_f64)]
+    #[arg(long, value_name = "HZ", default_value_t = ExportOptions::default().odometry_hz, value_parser = positive_f64)]
     pub odometry_hz: f64,
 }
 

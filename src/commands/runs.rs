@@ -45,7 +45,7 @@ pub struct RunArgs {
     #[command(flatten)]
     pub out: OutArgs,
     /// Longest distance in time from a lap's start or end to the ground-truth sample used, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = positive_f64)]
+    #[arg(long, value_name = "SECONDS", default_value_t = CalibrateOptions::default().max_ground_truth_gap_s, value_parser = positive_f64)]
     pub max_ground_truth_gap_s: f64,
     /// Write the reports only, no calibrated MCAP copies.
     #[arg(long)]
@@ -54,10 +54,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub strict: bool,
     /// How far back in time an encoder sample may arrive and still be put in order, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, value_parser = non_negative_f64)]
+    #[arg(long, value_name = "SECONDS", default_value_t = CalibrateOptions::default().reorder_window_s, value_parser = non_negative_f64)]
     pub reorder_window_s: f64,
     /// Wheel speed above which an encoder step is a glitch (not integrated), m/s.
-    #[arg(long, value_name = "M/S", default_value_t = 5.0, value_parser = positive_f64)]
+    #[arg(long, value_name = "M/S", default_value_t = CalibrateOptions::default().max_wheel_speed_mps, value_parser = positive_f64)]
     pub max_wheel_speed_mps: f64,
     #[command(flatten)]
     pub export: ExportArgs,

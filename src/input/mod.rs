@@ -40,6 +40,8 @@ pub const OWN_TOPIC_PREFIX: &str = "/umbmark/";
 
 /// Why one message cannot be used (the message is skipped and counted).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum MessageError {
     /// The protobuf bytes do not decode.
     #[error("{0}")]
@@ -85,27 +87,21 @@ pub enum MessageError {
 
 /// What can go wrong while reading a recording.
 #[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum ReadError {
     /// The file could not be opened or read.
     #[error("cannot read {path}: {source}")]
     Io {
-        /// The file.
         path: PathBuf,
-        /// What the operating system said.
         source: std::io::Error,
     },
     /// The file is not an MCAP file at all.
     #[error("{path} is not an MCAP file: {reason}")]
-    NotMcap {
-        /// The file.
-        path: PathBuf,
-        /// Why not.
-        reason: String,
-    },
+    NotMcap { path: PathBuf, reason: String },
     /// The file's first records could not be read.
     #[error("{path}: unreadable MCAP at byte {offset}: {reason}")]
     Mcap {
-        /// The file.
         path: PathBuf,
         /// Bytes read before the problem.
         offset: u64,
@@ -115,7 +111,6 @@ pub enum ReadError {
     /// No channel (or no channel on the requested topic) carries the role's schema.
     #[error("{path}: no {role} channel{}; channels in the file: {}", topic_note(.topic), list(.candidates))]
     NoChannel {
-        /// The file.
         path: PathBuf,
         /// `wheel-encoder` or `ground-truth`.
         role: Role,
@@ -127,7 +122,6 @@ pub enum ReadError {
     /// Several channels could serve the role and none was chosen.
     #[error("{path}: {} channels could be the {role} channel, choose one with {}: {}", .candidates.len(), .role.flag(), list(.candidates))]
     AmbiguousChannel {
-        /// The file.
         path: PathBuf,
         /// `wheel-encoder` or `ground-truth`.
         role: Role,
@@ -141,28 +135,22 @@ pub enum ReadError {
     #[error(
         "{path}: no recordings in this folder (looked for *.mcap files and rosbag2 folders with metadata.yaml)"
     )]
-    NoRecordings {
-        /// The folder.
-        path: PathBuf,
-    },
+    NoRecordings { path: PathBuf },
     /// A rosbag2 folder's metadata.yaml is unusable.
     #[error("{path}: {reason}")]
     Bag {
         /// The metadata.yaml.
         path: PathBuf,
-        /// What is wrong.
         reason: String,
     },
     /// The wheel joints of a JointState channel cannot be chosen.
     #[error("{path}: {reason}; joints in {topic}: {}; name them with left_joint and right_joint in the --robot file", list(.names))]
     Joints {
-        /// The recording.
         path: PathBuf,
         /// The JointState topic.
         topic: String,
         /// The joint names of its first message.
         names: Vec<String>,
-        /// What is wrong.
         reason: String,
     },
     /// The requested topic exists but its schema is not one umbmark reads for the role.
@@ -170,9 +158,7 @@ pub enum ReadError {
         "{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})"
     )]
     UnsupportedSchema {
-        /// The file.
         path: PathBuf,
-        /// The topic.
         topic: String,
         /// Its schema name and message encoding.
         schema: String,

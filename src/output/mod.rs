@@ -20,33 +20,30 @@ use std::{
 
 /// What can go wrong while writing.
 #[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum WriteError {
     /// A file or folder could not be written.
     #[error("cannot write {path}: {source}")]
     Io {
-        /// The file.
         path: PathBuf,
-        /// What the operating system said.
         source: std::io::Error,
     },
     /// The MCAP writer failed.
     #[error("cannot write MCAP {path}: {source}")]
     Mcap {
-        /// The file.
         path: PathBuf,
-        /// What the writer said.
         source: mcap::McapError,
     },
     /// The output would overwrite an input.
     #[error("refusing to write {path}: it is one of the inputs")]
-    WouldOverwriteInput {
-        /// The file.
-        path: PathBuf,
-    },
+    WouldOverwriteInput { path: PathBuf },
 }
 
 /// What can stop the outputs of a run.
 #[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum OutputError {
     /// A file could not be written.
     #[error(transparent)]

@@ -177,15 +177,14 @@ impl fmt::Display for Range {
 
 /// Why a configuration cannot be simulated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
 pub enum SimError {
     /// A parameter is out of its range.
     #[error("{key} must be {range}, got {value}")]
     OutOfRange {
-        /// The parameter.
         key: &'static str,
-        /// Its value.
         value: f64,
-        /// Its range.
         range: Range,
     },
     /// The lap program cannot be read.
@@ -193,7 +192,6 @@ pub enum SimError {
     Laps {
         /// The program.
         program: String,
-        /// What is wrong.
         reason: String,
     },
 }
