@@ -12,6 +12,7 @@ use std::{
     collections::BTreeSet,
     io::Write,
     path::{Path, PathBuf},
+    sync::Arc,
 };
 
 use rayon::prelude::*;
@@ -107,6 +108,19 @@ pub struct RunResult {
     /// What the user should know, for stderr: the warnings, and why a run
     /// that lost something did.
     pub diagnostics: Vec<String>,
+    /// Why the run failed (its row's note says it in words).
+    pub error: Option<Arc<RunError>>,
+}
+
+/// Why a run of a batch failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// It could not be calibrated.
+    #[error(transparent)]
+    Calibrate(#[from] calibrate::CalibrateError),
+    /// Its outputs could not be written.
+    #[error(transparent)]
+    Output(#[from] output::OutputError),
 }
 
 /// Plans the runs of a batch: the recordings found among `paths` (see
@@ -227,12 +241,12 @@ fn write_outputs(
 /// Calibrates one run and writes its outputs.
 pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
     let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
-    let failed = |error: String| RunResult {
+    let failed = |error: RunError| RunResult {
         row: RunRow {
             name: run.name.clone(),
             inputs: inputs.clone(),
             status: Status::Failed,
-            note: Some(error),
+            note: Some(error.to_string()),
             laps_cw: 0,
             laps_ccw: 0,
             e_max_syst_m: None,
@@ -249,15 +263,16 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         },
         text: String::new(),
         diagnostics: Vec::new(),
+        error: Some(Arc::new(error)),
     };
     let calibration = match calibrate::calibrate(&run.inputs, &options.calibrate) {
         Ok(calibration) => calibration,
-        Err(error) => return failed(error.to_string()),
+        Err(error) => return failed(RunError::Calibrate(error)),
     };
     let folder = options.out.join(&run.name);
     let (report_path, copies) = match write_outputs(run, &calibration, &folder, options) {
         Ok(written) => written,
-        Err(error) => return failed(error.to_string()),
+        Err(error) => return failed(RunError::Output(error)),
     };
     let mut text = Vec::new();
     report::summary(&calibration, &mut text).expect("writing to a Vec");
@@ -307,6 +322,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         },
         text: String::from_utf8(text).expect("the summary is UTF-8"),
         diagnostics: report::diagnostics(&calibration),
+        error: None,
     }
 }
 

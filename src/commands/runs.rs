@@ -108,12 +108,9 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
     progress.finish_and_clear();
     let mut stdout = std::io::stdout().lock();
     for result in &results {
-        match result.row.status {
-            batch::Status::Failed => eprintln!(
-                "error: {}",
-                result.row.note.as_deref().unwrap_or("the run failed")
-            ),
-            _ => stdout.write_all(result.text.as_bytes())?,
+        match &result.error {
+            Some(error) => eprintln!("error: {error}"),
+            None => stdout.write_all(result.text.as_bytes())?,
         }
         if !quiet {
             for line in &result.diagnostics {

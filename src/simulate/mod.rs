@@ -487,7 +487,36 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
         pieces, mut rng, ..
     } = builder;
 
-    let b_true = truth.wheelbase_m;
+    let (encoders, ground_truth) = sample(config, &pieces, end_ns, truth.wheelbase_m, &mut rng);
+
+    Ok(Simulation {
+        robot: RobotParams {
+            wheelbase_m: config.wheelbase_m,
+            wheel_diameter_m: config.wheel_diameter_m,
+            ticks_per_rev: config.ticks_per_rev,
+            square_side_m: Some(config.square_side_m),
+            counter_bits: config.counter_bits,
+            ros2: Default::default(),
+            sources: Default::default(),
+        },
+        truth,
+        encoders,
+        ground_truth,
+        lap_motion,
+        config: config.clone(),
+    })
+}
+
+/// The encoder and ground-truth samples of the motion `pieces` up to
+/// `end_ns`, at the configured rates (counts floored and wrapped as the
+/// counters would; ground-truth noise drawn from `rng`).
+fn sample(
+    config: &SimConfig,
+    pieces: &[Piece],
+    end_ns: i64,
+    b_true: f64,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<EncoderSample>, Vec<PoseSample>) {
     let ticks_per_rad = config.ticks_per_rev / (2.0 * PI);
     let wrap = |ticks: i64| match config.counter_bits {
         Some(bits) => ticks.rem_euclid(1_i64 << bits),
@@ -532,9 +561,9 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
             let t_ns = gt_times[j];
             let (pose, _) = state_at(t_ns);
             let noisy = pose2(
-                pose.translation.x + noise(config.ground_truth_noise_m, &mut rng),
-                pose.translation.y + noise(config.ground_truth_noise_m, &mut rng),
-                heading_rad(&pose) + noise(config.ground_truth_noise_rad, &mut rng),
+                pose.translation.x + noise(config.ground_truth_noise_m, rng),
+                pose.translation.y + noise(config.ground_truth_noise_m, rng),
+                heading_rad(&pose) + noise(config.ground_truth_noise_rad, rng),
             );
             ground_truth.push(PoseSample {
                 time_ns: t_ns,
@@ -543,23 +572,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
             j += 1;
         }
     }
-
-    Ok(Simulation {
-        robot: RobotParams {
-            wheelbase_m: config.wheelbase_m,
-            wheel_diameter_m: config.wheel_diameter_m,
-            ticks_per_rev: config.ticks_per_rev,
-            square_side_m: Some(config.square_side_m),
-            counter_bits: config.counter_bits,
-            ros2: Default::default(),
-            sources: Default::default(),
-        },
-        truth,
-        encoders,
-        ground_truth,
-        lap_motion,
-        config: config.clone(),
-    })
+    (encoders, ground_truth)
 }
 
 /// Sample times `start + k / hz` (rounded to ns) up to `end`.
