@@ -11,6 +11,7 @@
 pub mod annotated;
 pub mod encode;
 pub mod mcap_copy;
+mod odometry_stream;
 
 use std::{
     fs,
