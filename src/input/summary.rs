@@ -411,6 +411,14 @@ pub fn quick_summary(path: &Path) -> Result<RecordingSummary> {
         return summarize(path);
     };
     let mut summary = RecordingSummary::empty(path, files.clone(), bag);
+    // The header is the first record: reading it costs one small read.
+    scan_records(&files[0], |record| {
+        if let Record::Header(header) = record {
+            summary.profile = header.profile;
+            summary.library = header.library;
+        }
+        Ok::<_, ReadError>(Flow::Stop)
+    })?;
     type Content = (String, String, String, String);
     let mut by_content: HashMap<Content, usize> = HashMap::new();
     for file in indexed {

@@ -103,9 +103,11 @@ struct OdometrySource<'a> {
     streams: OdometryStreams,
 }
 
-/// Copies `input` to `destination` with the odometry channels and `additions`.
+/// Copies `input` (whose header's profile is `profile`) to `destination`
+/// with the odometry channels and `additions`.
 fn copy_with_odometry(
     input: &Path,
+    profile: &str,
     inputs: &[PathBuf],
     destination: &Path,
     source: OdometrySource<'_>,
@@ -117,7 +119,7 @@ fn copy_with_odometry(
         frame_id,
         mut streams,
     } = source;
-    let mut out = McapCopy::create(destination, inputs)?;
+    let mut out = McapCopy::create(destination, inputs, profile)?;
     let pose_schema = NewSchema::foxglove::<PoseInFrame>();
     let pose_channels = [
         out.add_channel(RAW_ODOMETRY_TOPIC, &pose_schema, "protobuf")?,
@@ -278,6 +280,7 @@ pub fn write_calibrated(
     // What the input could not give is in the calibration's warnings already.
     copy_with_odometry(
         &input.input.path,
+        &input.summary.profile,
         all_inputs,
         destination,
         OdometrySource {
@@ -418,6 +421,7 @@ pub fn write_corrected(
     );
     copy_with_odometry(
         input,
+        &summary.profile,
         all_inputs,
         destination,
         OdometrySource {

@@ -71,8 +71,9 @@ pub struct McapCopy {
 }
 
 impl McapCopy {
-    /// Starts a copy at `destination`, refusing a path equal to one of `inputs`.
-    pub fn create(destination: &Path, inputs: &[PathBuf]) -> Result<Self> {
+    /// Starts a copy at `destination` whose header has the input's
+    /// `profile` (e.g. `ros2`), refusing a path equal to one of `inputs`.
+    pub fn create(destination: &Path, inputs: &[PathBuf], profile: &str) -> Result<Self> {
         refuse_input(destination, inputs)?;
         let mut file = AtomicFile::create(destination)?;
         let handle = file.file().try_clone().map_err(|source| WriteError::Io {
@@ -80,6 +81,7 @@ impl McapCopy {
             source,
         })?;
         let writer = mcap_options()
+            .profile(profile)
             .create(BufWriter::with_capacity(1 << 20, handle))
             .map_err(|source| WriteError::Mcap {
                 path: destination.to_path_buf(),

@@ -152,6 +152,10 @@ fn info_calibrate_check_and_correct_work_on_ros2_inputs() {
         .path()
         .join("short-pose-stamped/short-pose-stamped.umbmark.mcap");
     let summary = input::summarize(&written).unwrap();
+    assert_eq!(
+        summary.profile, "ros2",
+        "the copy keeps the input's profile"
+    );
     let topic = |name: &str| summary.channels.iter().find(|c| c.topic == name).cloned();
     let joints = topic("/joint_states").unwrap().message_count;
     for name in ["/umbmark/odom", "/umbmark/odom_raw"] {
@@ -184,6 +188,7 @@ fn info_calibrate_check_and_correct_work_on_ros2_inputs() {
         .join("corrected/short-odometry/short-odometry.umbmark.mcap");
     let summary = input::summarize(&copy).unwrap();
     assert!(summary.channels.iter().any(|c| c.topic == "/umbmark/odom"));
+    assert_eq!(summary.profile, "ros2");
 }
 
 #[test]
