@@ -63,11 +63,15 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
         None => {
             let mut legs: Vec<f64> = laps.iter().flat_map(|l| l.window.legs_m).collect();
             legs.sort_by(f64::total_cmp);
+            // Without laps there is nothing to estimate L from; the run
+            // stops below, without a figure made of NaN.
             let side = legs.get(legs.len() / 2).copied().unwrap_or(f64::NAN);
-            warnings.push(Warning::SideEstimated {
-                legs: legs.len(),
-                side_m: side,
-            });
+            if !legs.is_empty() {
+                warnings.push(Warning::SideEstimated {
+                    legs: legs.len(),
+                    side_m: side,
+                });
+            }
             (side, true)
         }
     };

@@ -204,6 +204,33 @@ fn a_missing_side_length_is_estimated_from_the_legs_and_said() {
 }
 
 #[test]
+fn without_laps_a_missing_side_length_is_not_estimated_from_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut simulation = simulate(&SimConfig {
+        laps: "cw".into(),
+        ..SimConfig::default()
+    })
+    .unwrap();
+    simulation.robot.square_side_m = None;
+    // Half a lap: motion, but no lap.
+    let half = simulation.encoders.len() / 2;
+    simulation.encoders.truncate(half);
+    let path = dir.path().join("half.mcap");
+    simulation.write(&path).unwrap();
+    let error = umbmark::calibrate::calibrate(
+        &[umbmark::calibrate::Input { path, bumps: false }],
+        &Default::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(error.contains("no cw lap found"), "{error}");
+    assert!(
+        !error.contains("NaN") && !error.contains("square_side_m is not given"),
+        "{error}"
+    );
+}
+
+#[test]
 fn bump_runs_give_the_nonsystematic_figure_and_stay_out_of_the_systematic_one() {
     use umbmark::calibrate::{CalibrateOptions, Input, calibrate};
     let inputs = [
