@@ -109,14 +109,16 @@ pub enum ReadError {
         reason: String,
     },
     /// No channel (or no channel on the requested topic) carries the role's schema.
-    #[error("{path}: no {role} channel{}; channels in the file: {}", topic_note(.topic), list(.candidates))]
+    #[error("{path}: no {role} channel{}; umbmark reads {expected}; channels in the file: {}", topic_note(.topic), list(.candidates))]
     NoChannel {
         path: PathBuf,
         /// `wheel-encoder` or `ground-truth`.
         role: Role,
         /// The topic asked for, if any.
         topic: Option<String>,
-        /// Every channel of the file, as `topic (schema)`.
+        /// The schemas umbmark reads for the role.
+        expected: &'static str,
+        /// Every channel of the file, as `topic (schema, message encoding)`.
         candidates: Vec<String>,
     },
     /// Several channels could serve the role and none was chosen.

@@ -158,6 +158,7 @@ pub fn select_role(
                 path: summary.path.clone(),
                 role,
                 topic: Some(topic.to_string()),
+                expected: ChannelKind::expected(role),
                 candidates: all(),
             });
         };
@@ -186,6 +187,7 @@ pub fn select_role(
             path: summary.path.clone(),
             role,
             topic: None,
+            expected: ChannelKind::expected(role),
             candidates: all(),
         }),
         1 => {

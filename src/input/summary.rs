@@ -52,14 +52,20 @@ impl ChannelSummary {
             .then(|| (self.message_count - 1) as f64 / ((last - first) as f64 * 1e-9))
     }
 
-    /// `topic (schema)`, for messages.
+    /// `topic (schema, message encoding)`, for messages: what a channel is
+    /// and how it is encoded, so that one umbmark cannot read says why.
     pub fn label(&self) -> String {
         let schema = if self.schema_name.is_empty() {
             "no schema"
         } else {
             &self.schema_name
         };
-        format!("{} ({schema})", self.topic)
+        let encoding = if self.message_encoding.is_empty() {
+            "no message encoding"
+        } else {
+            &self.message_encoding
+        };
+        format!("{} ({schema}, {encoding})", self.topic)
     }
 
     /// How umbmark would decode the channel, if it can.
