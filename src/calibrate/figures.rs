@@ -13,8 +13,7 @@ use super::{MeasuredLap, lap_sets, read_back::AfterCorrection};
 use crate::{
     calibrate::exact::{self, ExactError, ExactFit, ExactOptions, LapTrack, WheelErrors},
     calibrate::umbmark::{
-        Correction, Direction, Figures, Nonsystematic, PerDirection, ReturnError, Scatter,
-        return_error,
+        Correction, Figures, Nonsystematic, PerDirection, ReturnError, Scatter, return_error,
     },
     calibrate::uncertainty::{
         Ellipse, LapScatter, LapSpread, NoiseFit, ellipse_95, fit_wheel_noise,
@@ -93,13 +92,10 @@ pub fn leave_one_out_params(
                 return None;
             }
             let direction = lap.window.direction;
+            let own = seen.get_mut(direction);
             let mut others = errors.clone();
-            let own = match direction {
-                Direction::Cw => (&mut seen.cw, &mut others.cw),
-                Direction::Ccw => (&mut seen.ccw, &mut others.ccw),
-            };
-            own.1.remove(*own.0);
-            *own.0 += 1;
+            others.get_mut(direction).remove(*own);
+            *own += 1;
             Some(correct(&others, robot, side_m).2)
         })
         .collect();
@@ -130,7 +126,7 @@ impl AfterFigures {
     /// correction has another.
     pub fn of(
         laps: &[MeasuredLap],
-        after: &[&AfterCorrection],
+        after: &[AfterCorrection],
         leave_one_out: &[Option<ReturnError>],
         side_m: f64,
         robot: &RobotParams,
@@ -179,7 +175,7 @@ pub struct LapNoise {
 /// direction has fewer than two such laps.
 pub fn lap_noise(
     laps: &[MeasuredLap],
-    after: &[&AfterCorrection],
+    after: &[AfterCorrection],
 ) -> Option<(NoiseFit, Vec<LapNoise>)> {
     let scatter: Vec<LapScatter> = laps
         .iter()

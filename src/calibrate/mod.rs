@@ -260,16 +260,15 @@ pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
     };
     let read_back = timed("laps read back", || read_back::read_back(&laps, &plan))?;
     let (after, leave_one_out, tracks) = split_read_back(read_back);
-    let after_refs: Vec<&AfterCorrection> = after.iter().collect();
     let after_figures = AfterFigures::of(
         &laps,
-        &after_refs,
+        &after,
         &leave_one_out,
         square_side_m,
         robot,
         &umbmark.correction,
     );
-    let (wheel_noise, lap_noise) = match figures::lap_noise(&laps, &after_refs) {
+    let (wheel_noise, lap_noise) = match figures::lap_noise(&laps, &after) {
         Some((fit, noise)) => (Some(fit), noise.into_iter().map(Some).collect()),
         None => (None, vec![None; laps.len()]),
     };

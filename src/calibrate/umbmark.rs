@@ -63,6 +63,14 @@ impl<T> PerDirection<T> {
         }
     }
 
+    /// The value of `direction`, to change.
+    pub fn get_mut(&mut self, direction: Direction) -> &mut T {
+        match direction {
+            Direction::Cw => &mut self.cw,
+            Direction::Ccw => &mut self.ccw,
+        }
+    }
+
     /// Each value turned into another by `f`.
     pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> PerDirection<U> {
         PerDirection {
