@@ -162,9 +162,7 @@ pub fn run_names(recordings: &[PathBuf]) -> Vec<String> {
     recordings
         .iter()
         .map(|path| {
-            let stem = path
-                .file_stem()
-                .map_or_else(|| "run".to_string(), |s| s.to_string_lossy().into_owned());
+            let stem = crate::input::recording_stem(path);
             let mut name = stem.clone();
             let mut n = 2;
             while !seen.insert(name.clone()) {

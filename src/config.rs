@@ -24,6 +24,10 @@ pub const ROBOT_KEYS: &[&str] = &[
     "right_joint",
     "ground_truth_parent_frame",
     "ground_truth_child_frame",
+    "odom_frame",
+    "wheel_separation_multiplier",
+    "left_wheel_radius_multiplier",
+    "right_wheel_radius_multiplier",
 ];
 
 /// Where a parameter was read.
@@ -129,7 +133,7 @@ impl PartialEq for RobotParams {
 }
 
 /// Parameters only ROS 2 inputs use.
-#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Ros2Params {
     /// Name of the left wheel joint in `JointState` messages.
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -143,6 +147,42 @@ pub struct Ros2Params {
     /// Child frame of a TF ground truth (default `base_link`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub ground_truth_child_frame: Option<String>,
+    /// The odometry frame (default `odom`, REP 105).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub odom_frame: Option<String>,
+    /// The `diff_drive_controller` multipliers the robot ran with (1 when
+    /// not given): `wheel_separation_multiplier`,
+    /// `left_wheel_radius_multiplier`, `right_wheel_radius_multiplier`.
+    #[serde(skip_serializing_if = "ControllerMultipliers::is_one", default)]
+    pub multipliers: ControllerMultipliers,
+}
+
+/// The multipliers of `diff_drive_controller`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ControllerMultipliers {
+    /// `wheel_separation_multiplier`.
+    pub wheel_separation: f64,
+    /// `left_wheel_radius_multiplier`.
+    pub left_wheel_radius: f64,
+    /// `right_wheel_radius_multiplier`.
+    pub right_wheel_radius: f64,
+}
+
+impl Default for ControllerMultipliers {
+    fn default() -> Self {
+        Self {
+            wheel_separation: 1.0,
+            left_wheel_radius: 1.0,
+            right_wheel_radius: 1.0,
+        }
+    }
+}
+
+impl ControllerMultipliers {
+    /// Whether all are 1.
+    pub fn is_one(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl Ros2Params {
@@ -211,6 +251,46 @@ impl RawParams {
         Ok(())
     }
 
+    /// Adds every value of `other`; they replace earlier values.
+    pub fn extend(&mut self, other: &RawParams) {
+        self.looked_in.extend(other.looked_in.iter().cloned());
+        for (key, value) in &other.values {
+            self.values.insert(key.clone(), value.clone());
+        }
+    }
+
+    /// The trimmed text of `key`, if given.
+    pub fn text(&self, key: &str) -> Option<String> {
+        self.values
+            .get(key)
+            .map(|(value, _)| value.trim().to_string())
+    }
+
+    /// `options` completed with the frames and joints these parameters
+    /// give (the options' own values win).
+    pub fn select_options(
+        &self,
+        options: &crate::input::SelectOptions,
+    ) -> crate::input::SelectOptions {
+        crate::input::SelectOptions {
+            tf_parent_frame: options
+                .tf_parent_frame
+                .clone()
+                .or_else(|| self.text("ground_truth_parent_frame")),
+            tf_child_frame: options
+                .tf_child_frame
+                .clone()
+                .or_else(|| self.text("ground_truth_child_frame")),
+            odom_frame: options
+                .odom_frame
+                .clone()
+                .or_else(|| self.text("odom_frame")),
+            joints_named: options.joints_named
+                || (self.text("left_joint").is_some() && self.text("right_joint").is_some()),
+            ..options.clone()
+        }
+    }
+
     /// Validates the values into [`RobotParams`]. `ticks_per_rev` is the
     /// given one, or, where the encoders report wheel angles rather than
     /// counts (`JointState`), `angle_counts_per_rev`.
@@ -237,6 +317,12 @@ impl RawParams {
                 right_joint: text("right_joint"),
                 ground_truth_parent_frame: text("ground_truth_parent_frame"),
                 ground_truth_child_frame: text("ground_truth_child_frame"),
+                odom_frame: text("odom_frame"),
+                multipliers: ControllerMultipliers {
+                    wheel_separation: self.multiplier("wheel_separation_multiplier")?,
+                    left_wheel_radius: self.multiplier("left_wheel_radius_multiplier")?,
+                    right_wheel_radius: self.multiplier("right_wheel_radius_multiplier")?,
+                },
             },
             sources: self
                 .values
@@ -280,6 +366,10 @@ impl RawParams {
             })
     }
 
+    fn multiplier(&self, key: &'static str) -> Result<f64> {
+        Ok(self.optional_positive(key)?.unwrap_or(1.0))
+    }
+
     fn counter_bits(&self) -> Result<Option<u32>> {
         let key = "counter_bits";
         match self.number(key)? {
@@ -303,22 +393,35 @@ impl RawParams {
 }
 
 impl RobotParams {
-    /// What reading needs of these parameters (ROS 2 joints and frames).
-    pub fn decode_options(&self) -> crate::input::DecodeOptions {
+    /// What reading the channels of `selection` needs of these parameters:
+    /// the wheel joints, the TF frames chosen, the odometry frame, and the
+    /// wheels the controller ran with.
+    pub fn decode_options(
+        &self,
+        selection: &crate::input::Selection,
+    ) -> crate::input::DecodeOptions {
         let defaults = crate::input::DecodeOptions::default();
+        let frames = selection.tf_frames.clone();
+        let m = self.ros2.multipliers;
+        let radius_m = 0.5 * self.wheel_diameter_m;
         crate::input::DecodeOptions {
             left_joint: self.ros2.left_joint.clone(),
             right_joint: self.ros2.right_joint.clone(),
-            tf_parent_frame: self
-                .ros2
-                .ground_truth_parent_frame
-                .clone()
+            tf_parent_frame: frames
+                .as_ref()
+                .map(|f| f.parent.clone())
+                .or_else(|| self.ros2.ground_truth_parent_frame.clone())
                 .unwrap_or(defaults.tf_parent_frame),
-            tf_child_frame: self
-                .ros2
-                .ground_truth_child_frame
-                .clone()
+            tf_child_frame: frames
+                .map(|f| f.child)
+                .or_else(|| self.ros2.ground_truth_child_frame.clone())
                 .unwrap_or(defaults.tf_child_frame),
+            odom_frame: self.ros2.odom_frame.clone().unwrap_or(defaults.odom_frame),
+            controller: Some(crate::input::ControllerWheels {
+                separation_m: self.wheelbase_m * m.wheel_separation,
+                left_radius_m: radius_m * m.left_wheel_radius,
+                right_radius_m: radius_m * m.right_wheel_radius,
+            }),
         }
     }
 

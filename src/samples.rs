@@ -23,6 +23,22 @@ pub struct PoseSample {
     pub time_ns: i64,
     /// The robot's planar pose in the world frame (`world_from_robot`).
     pub pose_in_world: Pose2,
+    /// The times of the earliest and the latest measurement the pose was
+    /// made of: both `time_ns` for a pose measured at once; for a TF chain,
+    /// those of the link samples interpolated. Kept while reading (rest
+    /// poses prefer poses measured inside the rest), not spilled.
+    pub measured_ns: [i64; 2],
+}
+
+impl PoseSample {
+    /// A pose measured at once at `time_ns`.
+    pub fn at(time_ns: i64, pose_in_world: Pose2) -> Self {
+        Self {
+            time_ns,
+            pose_in_world,
+            measured_ns: [time_ns; 2],
+        }
+    }
 }
 
 /// A sample of either kind, in the order the recording holds them.

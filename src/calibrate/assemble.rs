@@ -166,7 +166,7 @@ fn recording_warnings(recording: &Recording) -> Vec<Warning> {
         });
     }
     if stats.unresolved_transforms > 0 {
-        let decode = recording.robot.decode_options();
+        let decode = recording.robot.decode_options(&recording.selection);
         warnings.push(Warning::TransformsUnresolved {
             input: input(),
             count: stats.unresolved_transforms,

@@ -39,7 +39,10 @@ pub use read_back::{
     AfterCorrection, LapPaths, MAX_PATH_POINTS, ReadBack, ReadBackPlan, figures_with, lap_ellipses,
     lap_paths_over,
 };
-pub use recording::{Input, MeasuredLap, Recording, SkippedStretch, clean_options, robot_params};
+pub use recording::{
+    Input, MeasuredLap, Recording, SkippedStretch, clean_options, raw_params, resolve_params,
+    select,
+};
 
 use crate::{
     calibrate::exact::{ExactError, ExactOptions},

@@ -116,12 +116,12 @@ pub struct Recording {
     pub skipped: Vec<Skipped>,
 }
 
-/// Reads the parameters of one recording whose encoders are `encoders`.
-pub fn robot_params(
+/// The parameters of one recording as given: its `umbmark.robot` record,
+/// overridden by the robot file.
+pub fn raw_params(
     summary: &input::RecordingSummary,
-    encoders: ChannelKind,
     robot_file: Option<&Path>,
-) -> Result<RobotParams> {
+) -> Result<RawParams> {
     let mut raw = RawParams::default();
     if let Some(values) = summary.metadata_record(config::ROBOT_RECORD) {
         raw.add_metadata(summary.path.clone(), values);
@@ -133,8 +133,28 @@ pub fn robot_params(
         })?;
         raw.add_toml(path.to_path_buf(), &text)?;
     }
-    let angles = (encoders == ChannelKind::JointState).then_some(input::JOINT_TICKS_PER_REV);
+    Ok(raw)
+}
+
+/// Validates the parameters of a recording whose wheel source is
+/// `encoders`: counts per revolution are the encoders' own, or, for wheel
+/// angles (joint states, a controller's odometry), [`input::JOINT_TICKS_PER_REV`].
+pub fn resolve_params(raw: &RawParams, encoders: ChannelKind) -> Result<RobotParams> {
+    let angles = (encoders != ChannelKind::WheelEncoders).then_some(input::JOINT_TICKS_PER_REV);
     Ok(raw.resolve(angles)?)
+}
+
+/// The recording's channels and parameters: the selection is made with the
+/// frames and joints the parameters name.
+pub fn select(
+    summary: &input::RecordingSummary,
+    select: &input::SelectOptions,
+    robot_file: Option<&Path>,
+) -> Result<(Selection, RobotParams)> {
+    let raw = raw_params(summary, robot_file)?;
+    let selection = input::select_channels(summary, &raw.select_options(select))?;
+    let robot = resolve_params(&raw, selection.encoders.kind)?;
+    Ok((selection, robot))
 }
 
 /// Whether a recording's `umbmark.test` record says it is a bump run.
@@ -150,12 +170,7 @@ fn is_bump_recording(summary: &input::RecordingSummary) -> bool {
 /// against the ground truth, streaming.
 pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let summary = input::quick_summary(&input.path)?;
-    let selection = input::select_channels(&summary, &options.select)?;
-    let robot = robot_params(
-        &summary,
-        selection.encoders.kind,
-        options.robot_file.as_deref(),
-    )?;
+    let (selection, robot) = select(&summary, &options.select, options.robot_file.as_deref())?;
     let bumps = input.bumps || is_bump_recording(&summary);
     let nominal = OdometryParams::nominal(&robot);
     let mut laps = LapAssembler {
@@ -171,7 +186,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     };
     let clean_options = clean_options(&robot, options);
     let mut cleaner = EncoderCleaner::new(clean_options);
-    let decode = robot.decode_options();
+    let decode = robot.decode_options(&selection);
     let stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => laps.truth.push(pose),
         Sample::Encoder(encoder) => {

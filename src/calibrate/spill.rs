@@ -140,10 +140,7 @@ impl Spilled {
             .lap()?
             .truth
             .into_iter()
-            .map(|(time_ns, x, y, heading)| PoseSample {
-                time_ns,
-                pose_in_world: pose2(x, y, heading),
-            })
+            .map(|(time_ns, x, y, heading)| PoseSample::at(time_ns, pose2(x, y, heading)))
             .collect())
     }
 }
@@ -162,10 +159,7 @@ mod tests {
                 right_ticks: i64::MAX - 3 * i,
             })
             .collect();
-        let truth = vec![PoseSample {
-            time_ns: 5,
-            pose_in_world: pose2(1.5, -2.0, 0.3),
-        }];
+        let truth = vec![PoseSample::at(5, pose2(1.5, -2.0, 0.3))];
         let a = spill.put(&encoders, &truth).unwrap();
         let b = spill.put(&encoders[..10], &[]).unwrap();
         assert_eq!(a.encoders().unwrap(), encoders);

@@ -13,7 +13,7 @@ use umbmark::{
     report::json::Report,
 };
 
-use super::{ExportArgs, OutArgs, Outcome, TopicArgs};
+use super::{ExportArgs, OutArgs, Outcome, runs::InputArgs};
 
 /// `umbmark correct`.
 #[derive(Debug, Args)]
@@ -35,7 +35,7 @@ pub struct CorrectArgs {
     #[command(flatten)]
     pub export: ExportArgs,
     #[command(flatten)]
-    pub topics: TopicArgs,
+    pub input: InputArgs,
 }
 
 /// Runs `correct`: 0 when every copy is whole, 3 when an input was damaged
@@ -61,23 +61,26 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
     } else {
         report.correction
     };
-    let select = SelectOptions::from(&args.topics);
+    let select = SelectOptions::from(&args.input.topics);
     // Inputs are planned as `calibrate` plans them: folders searched for
     // recordings, a rosbag2 folder one recording.
     let inputs = input::find_recordings(&args.inputs)?;
     let mut all_inputs = inputs.clone();
     all_inputs.push(args.calibration.clone());
     let stems = batch::run_names(&inputs);
-    let results: Vec<Result<(PathBuf, input::Damage)>> = inputs
+    let results: Vec<Result<output::annotated::CorrectedCopy>> = inputs
         .par_iter()
         .zip(&stems)
         .map(|(input, stem)| {
             let destination = output::annotated::output_path(&args.out.out.join(stem), input);
             output::annotated::write_corrected(
                 input,
-                &robot,
-                &correction,
+                output::annotated::CorrectionToApply {
+                    robot: &robot,
+                    correction: &correction,
+                },
                 &select,
+                args.input.robot.as_deref(),
                 &destination,
                 &all_inputs,
                 ExportOptions::from(&args.export),
@@ -88,8 +91,15 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
     let mut outcomes = Vec::new();
     for result in results {
         outcomes.push(match result {
-            Ok((path, damage)) => {
+            Ok(output::annotated::CorrectedCopy {
+                path,
+                damage,
+                warnings,
+            }) => {
                 println!("{}", path.display());
+                for warning in warnings {
+                    eprintln!("warning: {warning}");
+                }
                 for problem in damage.describe() {
                     eprintln!("warning: {problem}; the copy holds what could be read");
                 }

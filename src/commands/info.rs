@@ -5,9 +5,12 @@ use std::{io::Write, path::PathBuf};
 
 use anyhow::Result;
 use clap::Args;
-use umbmark::input::{self, Role, SelectOptions};
+use umbmark::{
+    calibrate,
+    input::{self, Role, SelectOptions},
+};
 
-use super::{Outcome, TopicArgs};
+use super::{Outcome, runs::InputArgs};
 
 /// `umbmark info`.
 #[derive(Debug, Args)]
@@ -19,12 +22,12 @@ pub struct InfoArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub topics: TopicArgs,
+    pub input: InputArgs,
 }
 
 /// Runs `info`: 0, 3 when a recording is damaged, 1 when one cannot be read.
 pub fn run(args: &InfoArgs) -> Result<Outcome> {
-    let select = SelectOptions::from(&args.topics);
+    let select = SelectOptions::from(&args.input.topics);
     let mut outcome = Outcome::Success;
     let mut out = std::io::stdout().lock();
     let mut json = Vec::new();
@@ -63,35 +66,42 @@ pub fn run(args: &InfoArgs) -> Result<Outcome> {
         {
             outcome = Outcome::Partial;
         }
-        let encoders = input::select_role(
-            &summary,
-            Role::WheelEncoder,
-            select.encoders_topic.as_deref(),
-        );
-        let truth = input::select_role(
-            &summary,
-            Role::GroundTruth,
-            select.ground_truth_topic.as_deref(),
-        );
+        let candidates = calibrate::raw_params(&summary, args.input.robot.as_deref())
+            .map_err(|e| anyhow::anyhow!("{e}"))
+            .and_then(|raw| {
+                input::Candidates::of(&summary, &raw.select_options(&select))
+                    .map_err(anyhow::Error::from)
+            });
+        let candidates = match candidates {
+            Ok(candidates) => Ok(candidates),
+            Err(error) => {
+                eprintln!("error: {error:#}");
+                outcome = Outcome::Failure;
+                Err(error)
+            }
+        };
         if args.json {
-            let topic = |choice: &std::result::Result<input::SelectedChannel, input::ReadError>| {
-                choice.as_ref().ok().map(|c| c.topic.clone())
+            let choice = |role: Role| match &candidates {
+                Ok(c) => c.choose(role).map(|c| c.topic).map_err(|e| e.to_string()),
+                Err(e) => Err(format!("{e:#}")),
             };
-            let reason = |choice: &std::result::Result<
-                input::SelectedChannel,
-                input::ReadError,
-            >| { choice.as_ref().err().map(|e| e.to_string()) };
+            let (encoders, truth) = (choice(Role::WheelEncoder), choice(Role::GroundTruth));
             json.push(serde_json::json!({
                 "path": path,
                 "summary": summary,
-                "encoders": topic(&encoders),
-                "encoders_reason": reason(&encoders),
-                "ground_truth": topic(&truth),
-                "ground_truth_reason": reason(&truth),
+                "candidates": candidates.as_ref().ok(),
+                "encoders": encoders.as_ref().ok(),
+                "encoders_reason": encoders.as_ref().err(),
+                "ground_truth": truth.as_ref().ok(),
+                "ground_truth_reason": truth.as_ref().err(),
             }));
             continue;
         }
-        umbmark::report::info::write_text(&summary, &encoders, &truth, &mut out)?;
+        let candidates = candidates.map_err(|e| input::ReadError::Bag {
+            path: path.clone(),
+            reason: format!("{e:#}"),
+        });
+        umbmark::report::info::write_text(&summary, &candidates, &mut out)?;
     }
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&json)?)?;

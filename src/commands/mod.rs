@@ -114,7 +114,8 @@ const CONFIG_TABLES: [&str; 2] = ["check", "simulate"];
 /// Which channels to read when a file holds several candidates.
 #[derive(Debug, Args)]
 pub struct TopicArgs {
-    /// Topic of the wheel-encoder channel, when a file holds several.
+    /// Topic of the wheel source (encoders, joint states, or the wheel
+    /// controller's odometry), when a file holds several.
     #[arg(long, value_name = "TOPIC")]
     pub encoders: Option<String>,
     /// Topic of the ground-truth channel, when a file holds several.
@@ -127,6 +128,7 @@ impl From<&TopicArgs> for SelectOptions {
         Self {
             encoders_topic: args.encoders.clone(),
             ground_truth_topic: args.ground_truth.clone(),
+            ..Self::default()
         }
     }
 }

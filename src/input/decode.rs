@@ -1,7 +1,11 @@
 //! Messages of the selected channels into samples, streaming: protobuf
-//! (`umbmark.WheelEncoders`, `foxglove.PoseInFrame`) and ROS 2 CDR
-//! (`JointState`, `PoseStamped`, `Odometry`, `TFMessage` with the static
-//! transforms of `/tf_static`).
+//! (`umbmark.WheelEncoders`, `foxglove.PoseInFrame`) and ROS 2 CDR, plain
+//! or zstd-compressed per message: wheels from `JointState` positions or
+//! velocities or from a wheel controller's `nav_msgs/Odometry`; ground truth
+//! from `PoseStamped`, `PoseWithCovarianceStamped`, `Odometry` or a TF chain
+//! (`TFMessage` on `/tf` and `/tf_static`, see [`super::tf`]). A ground
+//! truth that is the wheel odometry itself is refused here, whatever chose
+//! it.
 //!
 //! In: a recording's files and a [`Selection`]. Out: [`Sample`]s in file
 //! order and [`SampleStats`] counting what could not be used.
@@ -9,17 +13,16 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
-
 use super::{
     MessageError, ReadError, Result, protobuf,
-    ros2::{self, JointState, Odometry, PoseStamped, TfMessage},
+    ros2::{self, JointState, Odometry, PoseStamped, PoseWithCovarianceStamped, TfMessage},
     scan::{Cut, Flow, scan_records_skipping},
     select::{ChannelKind, SelectedChannel, Selection},
     summary::RecordingSummary,
+    tf::{TfLink, TfPoses},
 };
 use crate::{
-    math::planar_from_3d,
+    math::{heading_rad, wrap_angle_rad},
     samples::{EncoderSample, PoseSample, Sample},
 };
 
@@ -28,6 +31,19 @@ use crate::{
 /// encoder's resolution, and, since positions are cumulative, it does not
 /// accumulate.
 pub const JOINT_TICKS_PER_REV: f64 = 16_777_216.0;
+
+/// The wheel radii and separation a `diff_drive_controller` ran with (its
+/// nominal parameters times its multipliers): what recovers each wheel's
+/// travel from the controller's odometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerWheels {
+    /// `wheel_separation * wheel_separation_multiplier`, m.
+    pub separation_m: f64,
+    /// `wheel_radius * left_wheel_radius_multiplier`, m.
+    pub left_radius_m: f64,
+    /// `wheel_radius * right_wheel_radius_multiplier`, m.
+    pub right_radius_m: f64,
+}
 
 /// What decoding needs besides the messages.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +56,11 @@ pub struct DecodeOptions {
     pub tf_parent_frame: String,
     /// Child frame of the TF ground truth (the robot).
     pub tf_child_frame: String,
+    /// The odometry frame (REP 105): a ground truth given in it, or a TF
+    /// chain moved only by links from it, is the wheel odometry itself.
+    pub odom_frame: String,
+    /// The controller's wheels, for a `nav_msgs/Odometry` wheel source.
+    pub controller: Option<ControllerWheels>,
 }
 
 impl Default for DecodeOptions {
@@ -49,7 +70,48 @@ impl Default for DecodeOptions {
             right_joint: None,
             tf_parent_frame: "world".to_string(),
             tf_child_frame: "base_link".to_string(),
+            odom_frame: ODOM_FRAME.to_string(),
+            controller: None,
         }
+    }
+}
+
+/// The odometry frame of REP 105.
+pub const ODOM_FRAME: &str = "odom";
+
+/// What the wheel travel was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WheelSource {
+    /// Encoder counts (`umbmark.WheelEncoders`).
+    EncoderCounts,
+    /// `JointState` positions: the wheel angles.
+    JointPositions,
+    /// `JointState` velocities integrated between stamps (positions empty).
+    JointVelocities,
+    /// The wheel controller's `nav_msgs/Odometry`, each wheel's travel
+    /// recovered from consecutive poses.
+    ControllerOdometry,
+}
+
+impl WheelSource {
+    /// Whether the travel is exactly what the encoders gave (up to the
+    /// messages' rounding), rather than rebuilt from rates or poses.
+    pub fn is_exact(self) -> bool {
+        matches!(self, Self::EncoderCounts | Self::JointPositions)
+    }
+}
+
+impl std::fmt::Display for WheelSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::EncoderCounts => "encoder counts",
+            Self::JointPositions => "joint positions",
+            Self::JointVelocities => "joint velocities, integrated between stamps",
+            Self::ControllerOdometry => {
+                "the wheel controller's odometry, wheel travel recovered from its poses"
+            }
+        })
     }
 }
 
@@ -64,10 +126,11 @@ pub struct SampleStats {
     pub undecodable_messages: u64,
     /// The first of those: what was wrong, with its log time.
     pub first_undecodable: Option<String>,
-    /// `JointState` messages without one of the wheel joints, or with
-    /// `name` and `position` of different lengths, skipped.
+    /// `JointState` messages without one of the wheel joints, or without
+    /// positions (or velocities) for every name, skipped.
     pub skipped_joint_states: u64,
-    /// TF ground-truth messages without the configured parent -> child chain.
+    /// TF ground-truth lookups that could not be made (a link without a
+    /// sample before the time, or samples too far apart).
     pub unresolved_transforms: u64,
     /// Bytes read.
     pub bytes_read: u64,
@@ -77,66 +140,111 @@ pub struct SampleStats {
     pub corrupt_chunks: Vec<Cut>,
     /// The world frame the ground truth is given in.
     pub ground_truth_frame: Option<String>,
+    /// What the wheel travel was read from.
+    pub wheel_source: Option<WheelSource>,
+    /// For a TF ground truth: the links of the chain used.
+    pub tf_chain: Vec<TfLink>,
 }
 
 enum Issue {
     Undecodable(MessageError),
     SkippedJointState,
-    UnresolvedTransform,
+}
+
+/// How a `JointState` stream gives the wheels, decided on its first usable
+/// message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum JointMode {
+    Positions,
+    /// Integrating: the previous stamp and velocities, the angles so far.
+    Velocities {
+        last: Option<(i64, [f64; 2])>,
+        angles: [f64; 2],
+    },
+}
+
+/// The wheel angles rebuilt from a controller's odometry so far.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ControllerState {
+    /// Previous stamp and pose (x, y, heading).
+    last: (i64, [f64; 3]),
+    angles: [f64; 2],
 }
 
 /// Decodes messages of the selected channels, keeping what it needs across
-/// messages (the wheel joints' names, the static transform tree).
+/// messages (the wheel joints' names, the integration of velocities or of a
+/// controller's poses, the TF tree).
 #[derive(Debug)]
 pub struct SampleDecoder {
     path: PathBuf,
     options: DecodeOptions,
     joints: Option<(String, String)>,
-    /// child frame -> (parent frame, parent_from_child)
-    static_tree: HashMap<String, (String, Isometry3<f64>)>,
-}
-
-fn iso(t: &ros2::Transform) -> Option<Isometry3<f64>> {
-    let q = &t.rotation;
-    let v = &t.translation;
-    let values = [v.x, v.y, v.z, q.x, q.y, q.z, q.w];
-    let quaternion = NQuaternion::new(q.w, q.x, q.y, q.z);
-    (values.iter().all(|x| x.is_finite()) && quaternion.norm() > 1e-6).then(|| {
-        Isometry3::from_parts(
-            Translation3::new(v.x, v.y, v.z),
-            UnitQuaternion::from_quaternion(quaternion),
-        )
-    })
+    joint_mode: Option<JointMode>,
+    controller: Option<ControllerState>,
+    tf: TfPoses,
+    /// The ground truth's frame was checked against the odometry frame.
+    frame_checked: bool,
+    /// The world frame the ground truth is given in, once seen.
+    ground_truth_frame: Option<String>,
 }
 
 fn stamp_or(time: &ros2::Time, log_time_ns: i64) -> i64 {
     time.ns().unwrap_or(log_time_ns)
 }
 
+/// A wheel angle (rad, cumulative) in counts of [`JOINT_TICKS_PER_REV`].
+fn angle_ticks(rad: f64) -> i64 {
+    (rad / std::f64::consts::TAU * JOINT_TICKS_PER_REV).round() as i64
+}
+
+fn encoder_at(time_ns: i64, [left, right]: [f64; 2]) -> Sample {
+    Sample::Encoder(EncoderSample {
+        time_ns,
+        left_ticks: angle_ticks(left),
+        right_ticks: angle_ticks(right),
+    })
+}
+
+/// The distance travelled along an arc of heading change `turn_rad` whose
+/// chord, projected on the mean heading, is `chord_m`: what
+/// `diff_drive_controller` integrated (exactly on an arc; as a chord below
+/// 1e-6 rad, where the two differ by less than 1e-13).
+fn arc_length(chord_m: f64, turn_rad: f64) -> f64 {
+    let half = 0.5 * turn_rad;
+    if half.abs() < 1e-4 {
+        chord_m * (1.0 + half * half / 6.0)
+    } else {
+        chord_m * half / half.sin()
+    }
+}
+
 impl SampleDecoder {
     /// A decoder for the recording at `path`.
     pub fn new(path: &Path, options: DecodeOptions) -> Self {
+        let tf = TfPoses::new(&options.tf_parent_frame, &options.tf_child_frame);
         Self {
             path: path.to_path_buf(),
             options,
             joints: None,
-            static_tree: HashMap::new(),
+            joint_mode: None,
+            controller: None,
+            tf,
+            frame_checked: false,
+            ground_truth_frame: None,
         }
     }
 
-    /// `ancestor_from_descendant` along static transforms (identity when equal).
-    fn static_path(&self, ancestor: &str, descendant: &str) -> Option<Isometry3<f64>> {
-        let mut transform = Isometry3::identity();
-        let mut frame = descendant;
-        for _ in 0..=self.static_tree.len() {
-            if frame == ancestor {
-                return Some(transform);
-            }
-            let (parent, parent_from_frame) = self.static_tree.get(frame)?;
-            transform = parent_from_frame * transform;
-            frame = parent;
+    /// What the wheel travel is read from, once known.
+    pub fn wheel_source(&self, kind: ChannelKind) -> Option<WheelSource> {
+        match kind {
+            ChannelKind::WheelEncoders => Some(WheelSource::EncoderCounts),
+            ChannelKind::ControllerOdometry => Some(WheelSource::ControllerOdometry),
+            ChannelKind::JointState => self.joint_mode.map(|mode| match mode {
+                JointMode::Positions => WheelSource::JointPositions,
+                JointMode::Velocities { .. } => WheelSource::JointVelocities,
+            }),
+            _ => None,
         }
-        None
     }
 
     fn wheel_joints(&mut self, topic: &str, message: &JointState) -> Result<(String, String)> {
@@ -171,93 +279,294 @@ impl SampleDecoder {
         Ok(joints)
     }
 
+    /// The wheels of one `JointState`: positions as they are, velocities
+    /// integrated (trapezoidal rule between stamps).
+    fn joint_state(
+        &mut self,
+        topic: &str,
+        message: &JointState,
+        log_time_ns: i64,
+    ) -> Result<std::result::Result<Option<Sample>, Issue>> {
+        let (left, right) = self.wheel_joints(topic, message)?;
+        let at = |name: &str| message.name.iter().position(|n| n == name);
+        let (Some(l), Some(r)) = (at(&left), at(&right)) else {
+            return Ok(Err(Issue::SkippedJointState));
+        };
+        let n = message.name.len();
+        let has_positions = message.position.len() == n;
+        let has_velocities = message.velocity.len() == n;
+        let mode = *self
+            .joint_mode
+            .get_or_insert(if has_positions || !has_velocities {
+                JointMode::Positions
+            } else {
+                JointMode::Velocities {
+                    last: None,
+                    angles: [0.0; 2],
+                }
+            });
+        let time_ns = stamp_or(&message.header.stamp, log_time_ns);
+        Ok(match mode {
+            JointMode::Positions if has_positions => {
+                let angles = [message.position[l], message.position[r]];
+                if angles.iter().all(|a| a.is_finite()) {
+                    Ok(Some(encoder_at(time_ns, angles)))
+                } else {
+                    Err(Issue::Undecodable(MessageError::JointPositions(
+                        angles[0], angles[1],
+                    )))
+                }
+            }
+            JointMode::Velocities { last, angles } if has_velocities => {
+                let velocities = [message.velocity[l], message.velocity[r]];
+                if !velocities.iter().all(|v| v.is_finite()) {
+                    return Ok(Err(Issue::Undecodable(MessageError::JointVelocities(
+                        velocities[0],
+                        velocities[1],
+                    ))));
+                }
+                let angles = match last {
+                    None => angles,
+                    Some((previous_ns, _)) if time_ns <= previous_ns => {
+                        return Ok(Err(Issue::Undecodable(MessageError::NotAfterPrevious {
+                            stamp_ns: time_ns,
+                            previous_ns,
+                        })));
+                    }
+                    Some((previous_ns, before)) => {
+                        let dt = (time_ns - previous_ns) as f64 * 1e-9;
+                        [0, 1].map(|w| angles[w] + 0.5 * (before[w] + velocities[w]) * dt)
+                    }
+                };
+                self.joint_mode = Some(JointMode::Velocities {
+                    last: Some((time_ns, velocities)),
+                    angles,
+                });
+                Ok(Some(encoder_at(time_ns, angles)))
+            }
+            _ => Err(Issue::SkippedJointState),
+        })
+    }
+
+    /// Each wheel's travel between two poses of a wheel controller's
+    /// odometry, as the controller integrated it: a path of constant
+    /// curvature from the wheels' travel, `(right - left) / separation` the
+    /// turn.
+    fn controller_odometry(
+        &mut self,
+        message: &Odometry,
+        log_time_ns: i64,
+    ) -> std::result::Result<Option<Sample>, Issue> {
+        let Some(wheels) = self.options.controller else {
+            return Err(Issue::Undecodable(MessageError::Missing(
+                "the controller's wheel radius and separation (wheelbase_m and wheel_diameter_m in --robot)",
+            )));
+        };
+        let pose = ros2::planar(&message.pose.pose.position, &message.pose.pose.orientation)
+            .map_err(|e| Issue::Undecodable(e.into()))?;
+        let now = [pose.translation.x, pose.translation.y, heading_rad(&pose)];
+        let time_ns = stamp_or(&message.header.stamp, log_time_ns);
+        let angles = match self.controller {
+            None => [0.0; 2],
+            Some(ControllerState {
+                last: (previous_ns, _),
+                ..
+            }) if time_ns <= previous_ns => {
+                return Err(Issue::Undecodable(MessageError::NotAfterPrevious {
+                    stamp_ns: time_ns,
+                    previous_ns,
+                }));
+            }
+            Some(ControllerState {
+                last: (_, before),
+                angles,
+            }) => {
+                let turn = wrap_angle_rad(now[2] - before[2]);
+                let mean = before[2] + 0.5 * turn;
+                let chord = (now[0] - before[0]) * mean.cos() + (now[1] - before[1]) * mean.sin();
+                let travel = arc_length(chord, turn);
+                let half_turn = 0.5 * turn * wheels.separation_m;
+                [
+                    angles[0] + (travel - half_turn) / wheels.left_radius_m,
+                    angles[1] + (travel + half_turn) / wheels.right_radius_m,
+                ]
+            }
+        };
+        self.controller = Some(ControllerState {
+            last: (time_ns, now),
+            angles,
+        });
+        Ok(Some(encoder_at(time_ns, angles)))
+    }
+
+    /// Refuses a ground truth given in the odometry frame: it is the wheel
+    /// odometry, and a calibration against it would measure nothing.
+    fn check_frame(&mut self, topic: &str, frame: &str) -> Result<()> {
+        if self.frame_checked {
+            return Ok(());
+        }
+        self.frame_checked = true;
+        self.ground_truth_frame = Some(frame.to_string());
+        if frame == self.options.odom_frame {
+            return Err(ReadError::OdometryAsGroundTruth {
+                path: self.path.clone(),
+                topic: topic.to_string(),
+                reason: format!(
+                    "its poses are in frame {frame:?}, the odometry frame (REP 105): they are the wheel odometry"
+                ),
+                odom_frame: self.options.odom_frame.clone(),
+            });
+        }
+        Ok(())
+    }
+
     fn decode(
         &mut self,
         channel: &SelectedChannel,
         is_static: bool,
         data: &[u8],
         log_time_ns: i64,
-    ) -> Result<std::result::Result<Option<Sample>, Issue>> {
+        out: &mut Vec<Sample>,
+    ) -> Result<std::result::Result<(), Issue>> {
+        let decompressed;
+        let data = if channel.kind.is_ros2() {
+            match ros2::message_bytes(data) {
+                Ok(bytes) => {
+                    decompressed = bytes;
+                    &decompressed[..]
+                }
+                Err(e) => return Ok(Err(Issue::Undecodable(e))),
+            }
+        } else {
+            data
+        };
         let pose = |time_ns: i64, pose: &ros2::Pose| {
             ros2::planar(&pose.position, &pose.orientation)
                 .map_err(MessageError::from)
-                .map(|pose_in_world| {
-                    Some(Sample::Pose(PoseSample {
-                        time_ns,
-                        pose_in_world,
-                    }))
-                })
+                .map(|pose_in_world| Some(Sample::Pose(PoseSample::at(time_ns, pose_in_world))))
         };
-        Ok(match channel.kind {
+        let one = match channel.kind {
             ChannelKind::WheelEncoders | ChannelKind::PoseInFrame => {
-                protobuf::decode(channel.kind, data, log_time_ns)
+                let sample = protobuf::decode(channel.kind, data, log_time_ns)
                     .map(Some)
-                    .map_err(Issue::Undecodable)
-            }
-            ChannelKind::PoseStamped => ros2::decode::<PoseStamped>(data)
-                .and_then(|m| pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose))
-                .map_err(Issue::Undecodable),
-            ChannelKind::Odometry => ros2::decode::<Odometry>(data)
-                .and_then(|m| pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose.pose))
-                .map_err(Issue::Undecodable),
-            ChannelKind::JointState => match ros2::decode::<JointState>(data) {
-                Err(reason) => Err(Issue::Undecodable(reason)),
-                Ok(message) => {
-                    let (left, right) = self.wheel_joints(&channel.topic, &message)?;
-                    let at = |name: &str| message.name.iter().position(|n| n == name);
-                    match (at(&left), at(&right)) {
-                        (Some(l), Some(r)) if message.name.len() == message.position.len() => {
-                            let (a_l, a_r) = (message.position[l], message.position[r]);
-                            if a_l.is_finite() && a_r.is_finite() {
-                                let ticks = |rad: f64| {
-                                    (rad / std::f64::consts::TAU * JOINT_TICKS_PER_REV).round()
-                                        as i64
-                                };
-                                Ok(Some(Sample::Encoder(EncoderSample {
-                                    time_ns: stamp_or(&message.header.stamp, log_time_ns),
-                                    left_ticks: ticks(a_l),
-                                    right_ticks: ticks(a_r),
-                                })))
-                            } else {
-                                Err(Issue::Undecodable(MessageError::JointPositions(a_l, a_r)))
-                            }
-                        }
-                        _ => Err(Issue::SkippedJointState),
-                    }
+                    .map_err(Issue::Undecodable);
+                if !self.frame_checked && matches!(sample, Ok(Some(Sample::Pose(_)))) {
+                    let frame = protobuf::frame_id(channel.kind, data).unwrap_or_default();
+                    self.check_frame(&channel.topic, &frame)?;
                 }
+                sample
+            }
+            ChannelKind::PoseStamped => match ros2::decode::<PoseStamped>(data) {
+                Ok(m) => {
+                    self.check_frame(&channel.topic, &m.header.frame_id)?;
+                    pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose)
+                        .map_err(Issue::Undecodable)
+                }
+                Err(e) => Err(Issue::Undecodable(e)),
+            },
+            ChannelKind::PoseWithCovarianceStamped => {
+                match ros2::decode::<PoseWithCovarianceStamped>(data) {
+                    Ok(m) => {
+                        self.check_frame(&channel.topic, &m.header.frame_id)?;
+                        pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose.pose)
+                            .map_err(Issue::Undecodable)
+                    }
+                    Err(e) => Err(Issue::Undecodable(e)),
+                }
+            }
+            ChannelKind::Odometry => match ros2::decode::<Odometry>(data) {
+                Ok(m) => {
+                    self.check_frame(&channel.topic, &m.header.frame_id)?;
+                    pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose.pose)
+                        .map_err(Issue::Undecodable)
+                }
+                Err(e) => Err(Issue::Undecodable(e)),
+            },
+            ChannelKind::ControllerOdometry => match ros2::decode::<Odometry>(data) {
+                Ok(m) => self.controller_odometry(&m, log_time_ns),
+                Err(e) => Err(Issue::Undecodable(e)),
+            },
+            ChannelKind::JointState => match ros2::decode::<JointState>(data) {
+                Ok(m) => self.joint_state(&channel.topic, &m, log_time_ns)?,
+                Err(e) => Err(Issue::Undecodable(e)),
             },
             ChannelKind::TfMessage => match ros2::decode::<TfMessage>(data) {
-                Err(reason) => Err(Issue::Undecodable(reason)),
-                Ok(message) if is_static => {
-                    for t in &message.transforms {
-                        if let Some(transform) = iso(&t.transform) {
-                            self.static_tree.insert(
-                                t.child_frame_id.clone(),
-                                (t.header.frame_id.clone(), transform),
-                            );
-                        }
-                    }
+                Err(e) => Err(Issue::Undecodable(e)),
+                Ok(message) => {
+                    self.transforms(&channel.topic, &message, is_static, log_time_ns, out)?;
                     Ok(None)
                 }
-                Ok(message) => {
-                    let (parent, child) =
-                        (&self.options.tf_parent_frame, &self.options.tf_child_frame);
-                    let found = message.transforms.iter().find_map(|t| {
-                        let above = self.static_path(parent, &t.header.frame_id)?;
-                        let below = self.static_path(&t.child_frame_id, child)?;
-                        let world_from_robot = above * iso(&t.transform)? * below;
-                        let p = world_from_robot.translation.vector;
-                        Some(PoseSample {
-                            time_ns: stamp_or(&t.header.stamp, log_time_ns),
-                            pose_in_world: planar_from_3d(p.x, p.y, &world_from_robot.rotation),
-                        })
-                    });
-                    found
-                        .map(|s| Some(Sample::Pose(s)))
-                        .ok_or(Issue::UnresolvedTransform)
-                }
             },
-        })
+        };
+        Ok(one.map(|sample| out.extend(sample)))
+    }
+
+    /// Adds a `TFMessage`'s transforms to the tree; the poses they complete
+    /// go to `out`.
+    fn transforms(
+        &mut self,
+        topic: &str,
+        message: &TfMessage,
+        is_static: bool,
+        log_time_ns: i64,
+        out: &mut Vec<Sample>,
+    ) -> Result<()> {
+        for t in &message.transforms {
+            let Some(transform) = ros2::isometry(&t.transform) else {
+                continue;
+            };
+            let (parent, child) = (&t.header.frame_id, &t.child_frame_id);
+            if is_static {
+                self.tf.add_static(parent, child, transform);
+            } else {
+                let time_ns = stamp_or(&t.header.stamp, log_time_ns);
+                self.tf.add_moving(parent, child, time_ns, transform);
+            }
+        }
+        if let Some(chain) = self.tf.chain().filter(|_| !self.frame_checked).cloned() {
+            if chain.is_odometry(&self.options.odom_frame) {
+                return Err(ReadError::OdometryAsGroundTruth {
+                    path: self.path.clone(),
+                    topic: topic.to_string(),
+                    reason: format!(
+                        "the chain from {} to {} moves only by odometry links ({}): it is the wheel odometry",
+                        self.options.tf_parent_frame,
+                        self.options.tf_child_frame,
+                        chain
+                            .moving()
+                            .map(ToString::to_string)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                    odom_frame: self.options.odom_frame.clone(),
+                });
+            }
+            if chain.moving().next().is_some() {
+                self.frame_checked = true;
+                self.ground_truth_frame = Some(self.options.tf_parent_frame.clone());
+            }
+        }
+        out.extend(self.tf.drain(false).into_iter().map(Sample::Pose));
+        Ok(())
+    }
+
+    /// The samples still held at the end of the stream (TF lookups that
+    /// waited for a later sample).
+    pub fn finish(&mut self) -> Vec<Sample> {
+        self.tf.drain(true).into_iter().map(Sample::Pose).collect()
+    }
+
+    /// TF lookups that could not be made.
+    pub fn unresolved_transforms(&self) -> u64 {
+        self.tf.unresolved()
+    }
+
+    /// The TF chain used, and every link seen.
+    pub fn tf_links(&self) -> (Vec<TfLink>, Vec<TfLink>) {
+        (
+            self.tf.chain().map(|c| c.links.clone()).unwrap_or_default(),
+            self.tf.links(),
+        )
     }
 }
 
@@ -273,11 +582,7 @@ pub fn read_samples(
     mut on_sample: impl FnMut(Sample),
 ) -> Result<SampleStats> {
     let mut decoder = SampleDecoder::new(&recording.path, options.clone());
-    let mut stats = SampleStats {
-        ground_truth_frame: (selection.ground_truth.kind == ChannelKind::TfMessage)
-            .then(|| options.tf_parent_frame.clone()),
-        ..SampleStats::default()
-    };
+    let mut stats = SampleStats::default();
     let wanted: Vec<(&SelectedChannel, bool)> = [
         (&selection.encoders, false),
         (&selection.ground_truth, false),
@@ -285,6 +590,16 @@ pub fn read_samples(
     .into_iter()
     .chain(selection.static_transforms.iter().map(|c| (c, true)))
     .collect();
+    let mut samples = Vec::new();
+    let mut count = |stats: &mut SampleStats, samples: &mut Vec<Sample>| {
+        for sample in samples.drain(..) {
+            match sample {
+                Sample::Encoder(_) => stats.encoder_messages += 1,
+                Sample::Pose(_) => stats.pose_messages += 1,
+            }
+            on_sample(sample);
+        }
+    };
     for (index, file) in recording.files.iter().enumerate() {
         // Chunks whose index lists none of the wanted topics are not opened.
         let empty = std::collections::BTreeMap::new();
@@ -308,10 +623,9 @@ pub fn read_samples(
                     let (name, encoding) =
                         schemas.get(&channel.schema_id).cloned().unwrap_or_default();
                     let kind = ChannelKind::of(&name, &encoding, &channel.message_encoding);
-                    if let Some(&(selected, is_static)) = wanted
-                        .iter()
-                        .find(|(s, _)| s.topic == channel.topic && Some(s.kind) == kind)
-                    {
+                    if let Some(&(selected, is_static)) = wanted.iter().find(|(s, _)| {
+                        s.topic == channel.topic && Some(s.kind.schema_kind()) == kind
+                    }) {
                         channels.insert(channel.id, (selected, is_static));
                     }
                 }
@@ -320,24 +634,9 @@ pub fn read_samples(
                         return Ok(Flow::Continue);
                     };
                     let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
-                    match decoder.decode(channel, is_static, &data, log_time_ns)? {
-                        Ok(None) => {}
-                        Ok(Some(sample)) => {
-                            match sample {
-                                Sample::Encoder(_) => stats.encoder_messages += 1,
-                                Sample::Pose(_) => {
-                                    stats.pose_messages += 1;
-                                    if stats.ground_truth_frame.is_none() {
-                                        stats.ground_truth_frame =
-                                            protobuf::frame_id(channel.kind, &data)
-                                                .or_else(|| ros2_frame(channel.kind, &data));
-                                    }
-                                }
-                            }
-                            on_sample(sample);
-                        }
+                    match decoder.decode(channel, is_static, &data, log_time_ns, &mut samples)? {
+                        Ok(()) => {}
                         Err(Issue::SkippedJointState) => stats.skipped_joint_states += 1,
-                        Err(Issue::UnresolvedTransform) => stats.unresolved_transforms += 1,
                         Err(Issue::Undecodable(reason)) => {
                             stats.undecodable_messages += 1;
                             if stats.first_undecodable.is_none() {
@@ -348,6 +647,7 @@ pub fn read_samples(
                             }
                         }
                     }
+                    count(&mut stats, &mut samples);
                 }
                 _ => {}
             }
@@ -357,20 +657,28 @@ pub fn read_samples(
         stats.cut = stats.cut.take().or(end.cut);
         stats.corrupt_chunks.extend(end.corrupt_chunks);
     }
-    Ok(stats)
-}
-
-/// The frame of a ROS 2 pose message's header.
-fn ros2_frame(kind: ChannelKind, data: &[u8]) -> Option<String> {
-    match kind {
-        ChannelKind::PoseStamped => ros2::decode::<PoseStamped>(data)
-            .ok()
-            .map(|m| m.header.frame_id),
-        ChannelKind::Odometry => ros2::decode::<Odometry>(data)
-            .ok()
-            .map(|m| m.header.frame_id),
-        _ => None,
+    samples.extend(decoder.finish());
+    count(&mut stats, &mut samples);
+    stats.ground_truth_frame = decoder.ground_truth_frame.clone();
+    stats.unresolved_transforms = decoder.unresolved_transforms();
+    stats.wheel_source = decoder.wheel_source(selection.encoders.kind);
+    if selection.ground_truth.kind == ChannelKind::TfMessage {
+        let (chain, seen) = decoder.tf_links();
+        if stats.pose_messages == 0 {
+            return Err(ReadError::NoTransform {
+                path: recording.path.clone(),
+                topic: selection.ground_truth.topic.clone(),
+                frames: format!(
+                    "from {} to {}",
+                    options.tf_parent_frame, options.tf_child_frame
+                ),
+                links: seen.iter().map(ToString::to_string).collect(),
+                found_chain: !chain.is_empty(),
+            });
+        }
+        stats.tf_chain = chain;
     }
+    Ok(stats)
 }
 
 impl SampleDecoder {
@@ -382,6 +690,24 @@ impl SampleDecoder {
         data: &[u8],
         log_time_ns: i64,
     ) -> Option<Sample> {
-        self.decode(channel, false, data, log_time_ns).ok()?.ok()?
+        self.decode_one(channel, data, log_time_ns).ok().flatten()
+    }
+
+    /// [`Self::sample`], with why a message gives none when it cannot be used.
+    pub fn decode_one(
+        &mut self,
+        channel: &SelectedChannel,
+        data: &[u8],
+        log_time_ns: i64,
+    ) -> std::result::Result<Option<Sample>, String> {
+        let mut out = Vec::new();
+        match self.decode(channel, false, data, log_time_ns, &mut out) {
+            Ok(Ok(())) => Ok(out.into_iter().next()),
+            Ok(Err(Issue::Undecodable(reason))) => Err(reason.to_string()),
+            Ok(Err(Issue::SkippedJointState)) => {
+                Err("the message lacks a wheel joint, or its positions or velocities".to_string())
+            }
+            Err(error) => Err(error.to_string()),
+        }
     }
 }

@@ -11,22 +11,28 @@
 
 pub mod clean;
 mod decode;
+mod peek;
 mod protobuf;
 pub mod ros2;
 mod scan;
 mod select;
 mod summary;
+pub mod tf;
 
 use std::{fmt, path::PathBuf};
 
-pub use decode::{DecodeOptions, JOINT_TICKS_PER_REV, SampleDecoder, SampleStats, read_samples};
+pub use decode::{
+    ControllerWheels, DecodeOptions, JOINT_TICKS_PER_REV, ODOM_FRAME, SampleDecoder, SampleStats,
+    WheelSource, read_samples,
+};
 pub use scan::Cut;
 pub use select::{
-    ChannelKind, SelectOptions, SelectedChannel, Selection, select_channels, select_role,
+    Candidate, Candidates, ChannelKind, DEFAULT_TF_CHILD_FRAME, Origin, SelectOptions,
+    SelectedChannel, Selection, TfFrames, accepted, select_channels,
 };
 pub use summary::{
     AttachmentSummary, ChannelSummary, Damage, ROSBAG2_METADATA, RecordingSummary, find_recordings,
-    for_each_record, quick_summary, recording_files, summarize,
+    for_each_record, quick_summary, recording_files, recording_stem, summarize,
 };
 
 /// Schema name of the wheel-encoder messages of umbmark's input contract.
@@ -83,6 +89,17 @@ pub enum MessageError {
     /// Non-finite wheel joint positions, rad.
     #[error("non-finite joint positions {0}, {1}")]
     JointPositions(f64, f64),
+    /// Non-finite wheel joint velocities, rad/s.
+    #[error("non-finite joint velocities {0}, {1}")]
+    JointVelocities(f64, f64),
+    /// A message to integrate whose stamp does not follow the previous one's.
+    #[error(
+        "stamp {stamp_ns} ns is not after the previous message's ({previous_ns} ns); integrating needs them in order"
+    )]
+    NotAfterPrevious { stamp_ns: i64, previous_ns: i64 },
+    /// A per-message zstd frame that does not decompress.
+    #[error("the message's zstd compression does not decompress: {0}")]
+    Zstd(String),
 }
 
 /// What can go wrong while reading a recording.
@@ -108,8 +125,8 @@ pub enum ReadError {
         /// What was wrong.
         reason: String,
     },
-    /// No channel (or no channel on the requested topic) carries the role's schema.
-    #[error("{path}: no {role} channel{}; umbmark reads {expected}; channels in the file: {}", topic_note(.topic), list(.candidates))]
+    /// No channel (or no channel on the requested topic) can serve the role.
+    #[error("{path}: no {role} channel{}; umbmark reads {expected}{}; channels in the file: {}", topic_note(.topic), passed_over_note(.passed_over), list(.candidates))]
     NoChannel {
         path: PathBuf,
         /// `wheel-encoder` or `ground-truth`.
@@ -118,6 +135,8 @@ pub enum ReadError {
         topic: Option<String>,
         /// The schemas umbmark reads for the role.
         expected: &'static str,
+        /// The channels of a fitting schema passed over, each with why.
+        passed_over: Vec<String>,
         /// Every channel of the file, as `topic (schema, message encoding)`.
         candidates: Vec<String>,
     },
@@ -155,6 +174,28 @@ pub enum ReadError {
         names: Vec<String>,
         reason: String,
     },
+    /// The ground truth chosen is the wheel odometry itself.
+    #[error(
+        "{path}: {topic} cannot be the ground truth: {reason}; a calibration against it would compare the odometry with itself and measure nothing. Give a ground truth from outside the wheels (motion capture, a localiser, a simulator's truth) with --ground-truth TOPIC, or name the odometry frame with odom_frame in the --robot file if it is not {odom_frame:?}"
+    )]
+    OdometryAsGroundTruth {
+        path: PathBuf,
+        topic: String,
+        reason: String,
+        odom_frame: String,
+    },
+    /// A TF ground truth gave no pose at all.
+    #[error("{path}: no ground-truth pose from {topic}: {}; links seen on /tf and /tf_static: {}; set ground_truth_parent_frame and ground_truth_child_frame in the --robot file", if *.found_chain { format!("the chain {frames} was found but none of its lookups could be made") } else { format!("no chain of transforms {frames}") }, list(.links))]
+    NoTransform {
+        path: PathBuf,
+        topic: String,
+        /// `from PARENT to CHILD`.
+        frames: String,
+        /// Every link seen, as `parent -> child`.
+        links: Vec<String>,
+        /// Whether the chain existed (its lookups all failed).
+        found_chain: bool,
+    },
     /// The requested topic exists but its schema is not one umbmark reads for the role.
     #[error(
         "{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})"
@@ -176,6 +217,14 @@ fn topic_note(topic: &Option<String>) -> String {
         .as_ref()
         .map(|t| format!(" on topic {t}"))
         .unwrap_or_default()
+}
+
+fn passed_over_note(passed_over: &[String]) -> String {
+    if passed_over.is_empty() {
+        String::new()
+    } else {
+        format!("; passed over: {}", passed_over.join("; "))
+    }
 }
 
 fn list(items: &[String]) -> String {

@@ -45,10 +45,7 @@ pub(super) fn decode(
                 .orientation
                 .ok_or(missing("the pose has no orientation"))?;
             let pose_in_world = planar_pose([p.x, p.y], [q.x, q.y, q.z, q.w])?;
-            Ok(Sample::Pose(PoseSample {
-                time_ns,
-                pose_in_world,
-            }))
+            Ok(Sample::Pose(PoseSample::at(time_ns, pose_in_world)))
         }
         other => Err(MessageError::NotProtobuf(other)),
     }

@@ -1,13 +1,18 @@
 //! ROS 2 on the input side: rosbag2 folders (`metadata.yaml` plus MCAP
 //! files) and CDR messages (`sensor_msgs/msg/JointState`,
-//! `geometry_msgs/msg/PoseStamped`, `nav_msgs/msg/Odometry`,
-//! `tf2_msgs/msg/TFMessage`), decoded with the `cdr` crate into serde types.
+//! `geometry_msgs/msg/PoseStamped`, `geometry_msgs/msg/PoseWithCovarianceStamped`,
+//! `nav_msgs/msg/Odometry`, `tf2_msgs/msg/TFMessage`), decoded with the
+//! `cdr` crate into serde types.
 //!
 //! In: a folder's `metadata.yaml`; one message's bytes. Out: the bag's file
 //! list and facts; the planar pose or the wheel angles a message holds.
 
-use std::path::{Path, PathBuf};
+use std::{
+    borrow::Cow,
+    path::{Path, PathBuf},
+};
 
+use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use super::MessageError;
@@ -111,6 +116,15 @@ pub struct PoseWithCovariance {
     pub covariance: [[f64; 6]; 6],
 }
 
+/// `geometry_msgs/msg/PoseWithCovarianceStamped`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovarianceStamped {
+    /// Header.
+    pub header: Header,
+    /// Pose and covariance.
+    pub pose: PoseWithCovariance,
+}
+
 /// `geometry_msgs/msg/Twist`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Twist {
@@ -197,6 +211,37 @@ pub fn decode<'de, T: Deserialize<'de>>(data: &[u8]) -> Result<T, MessageError> 
         other => return Err(MessageError::Representation([other[0], other[1]])),
     }
     cdr::deserialize(data).map_err(|e| MessageError::Cdr(e.to_string()))
+}
+
+/// The magic number that starts a zstd frame.
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
+
+/// A message's CDR bytes: as recorded, or decompressed when rosbag2
+/// compressed each message (`compression_mode: message`; a CDR message
+/// never starts with the zstd magic number).
+pub fn message_bytes(data: &[u8]) -> Result<Cow<'_, [u8]>, MessageError> {
+    if data.starts_with(&ZSTD_MAGIC) {
+        zstd::stream::decode_all(data)
+            .map(Cow::Owned)
+            .map_err(|e| MessageError::Zstd(e.to_string()))
+    } else {
+        Ok(Cow::Borrowed(data))
+    }
+}
+
+/// A transform as an isometry; `None` when it holds a non-finite value or
+/// a (near) zero quaternion.
+pub fn isometry(t: &Transform) -> Option<Isometry3<f64>> {
+    let q = &t.rotation;
+    let v = &t.translation;
+    let values = [v.x, v.y, v.z, q.x, q.y, q.z, q.w];
+    let quaternion = NQuaternion::new(q.w, q.x, q.y, q.z);
+    (values.iter().all(|x| x.is_finite()) && quaternion.norm() > 1e-6).then(|| {
+        Isometry3::from_parts(
+            Translation3::new(v.x, v.y, v.z),
+            UnitQuaternion::from_quaternion(quaternion),
+        )
+    })
 }
 
 /// The planar pose of a ROS pose, with the quaternion normalised (rejected

@@ -199,15 +199,19 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
         path: path.to_path_buf(),
         source,
     };
-    let mut file = File::open(path).map_err(io_error)?;
+    let mut source = Source::open(path).map_err(io_error)?;
     // No record is longer than the file: a damaged length field must not
     // make the reader reserve more.
-    let file_len = file.metadata().map_err(io_error)?.len();
+    let length_limit = match &source {
+        Source::Plain(file) => {
+            let file_len = file.metadata().map_err(io_error)?.len();
+            RECORD_LENGTH_LIMIT.min(usize::try_from(file_len).unwrap_or(usize::MAX))
+        }
+        Source::Zstd(_) => RECORD_LENGTH_LIMIT,
+    };
     let options = LinearReaderOptions::default()
         .with_emit_chunks(true)
-        .with_record_length_limit(
-            RECORD_LENGTH_LIMIT.min(usize::try_from(file_len).unwrap_or(usize::MAX)),
-        );
+        .with_record_length_limit(length_limit);
     let mut reader = LinearReader::new_with_options(options);
     let mut end = ScanEnd::default();
     let mut records_seen = 0_u64;
@@ -229,7 +233,13 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
                     return Err(first_record_error(path, end.bytes_read, error).into());
                 }
                 if matches!(error, McapError::UnexpectedEof) {
-                    let reason = recover_tail(&mut file, offset, &mut visit)?;
+                    let reason = match &mut source {
+                        Source::Plain(file) => recover_tail(file, offset, &mut visit)?,
+                        Source::Zstd(_) => format!(
+                            "{}; the data ends at byte {offset} of the decompressed file",
+                            describe(&error)
+                        ),
+                    };
                     end.cut = Some(cut(offset, reason));
                 } else {
                     end.cut = Some(cut(offset, describe(&error)));
@@ -240,9 +250,19 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
         match event {
             LinearReadEvent::ReadRequest(need) => {
                 let read = loop {
-                    match file.read(reader.insert(need)) {
+                    match source.read(reader.insert(need)) {
                         Ok(n) => break n,
                         Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                        // A compressed file cut short: what was read stands.
+                        Err(e) if matches!(source, Source::Zstd(_)) && records_seen > 0 => {
+                            end.cut = Some(cut(
+                                offset,
+                                format!(
+                                    "the zstd-compressed file cannot be read further ({e}); the data ends at byte {offset} of the decompressed file"
+                                ),
+                            ));
+                            return Ok(end);
+                        }
                         Err(e) => return Err(io_error(e).into()),
                     }
                 };
@@ -287,6 +307,44 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
         }
     }
     Ok(end)
+}
+
+/// A recording file as its bytes come: plain MCAP, or a whole MCAP file
+/// compressed with zstd (rosbag2's `compression_mode: file`,
+/// `*.mcap.zstd`), decompressed as it streams.
+enum Source {
+    Plain(File),
+    Zstd(zstd::stream::read::Decoder<'static, std::io::BufReader<File>>),
+}
+
+/// The magic number that starts a zstd frame.
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
+
+impl Source {
+    fn open(path: &Path) -> std::io::Result<Self> {
+        let mut file = File::open(path)?;
+        let mut magic = [0_u8; 4];
+        let mut got = 0;
+        while got < magic.len() {
+            match file.read(&mut magic[got..])? {
+                0 => break,
+                n => got += n,
+            }
+        }
+        file.seek(SeekFrom::Start(0))?;
+        if got == magic.len() && magic == ZSTD_MAGIC {
+            Ok(Self::Zstd(zstd::stream::read::Decoder::new(file)?))
+        } else {
+            Ok(Self::Plain(file))
+        }
+    }
+
+    fn read(&mut self, buffer: &mut [u8]) -> std::io::Result<usize> {
+        match self {
+            Self::Plain(file) => file.read(buffer),
+            Self::Zstd(decoder) => decoder.read(buffer),
+        }
+    }
 }
 
 /// The file ends inside the record at `offset`. When that record is a

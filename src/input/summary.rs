@@ -211,7 +211,7 @@ pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
             if is_dir && entry.depth() > 0 && entry.path().join(ROSBAG2_METADATA).is_file() {
                 in_folder.push(entry.path().to_path_buf());
                 walk.skip_current_dir();
-            } else if !is_dir && entry.path().extension().is_some_and(|e| e == "mcap") {
+            } else if !is_dir && is_recording_file(entry.path()) {
                 in_folder.push(entry.path().to_path_buf());
             }
         }
@@ -223,6 +223,34 @@ pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut seen = BTreeSet::new();
     found.retain(|p| seen.insert(p.clone()));
     Ok(found)
+}
+
+/// File names umbmark takes for MCAP files in folders: `*.mcap`, and
+/// rosbag2's file-compressed `*.mcap.zstd` (or `.zst`).
+const RECORDING_SUFFIXES: [&str; 3] = [".mcap", ".mcap.zstd", ".mcap.zst"];
+
+fn is_recording_file(path: &Path) -> bool {
+    path.file_name()
+        .map(|n| n.to_string_lossy())
+        .is_some_and(|n| RECORDING_SUFFIXES.iter().any(|s| n.ends_with(s)))
+}
+
+/// The name of a recording without its suffix: `run` of `run.mcap`,
+/// `run.mcap.zstd` or a rosbag2 folder `run`.
+pub fn recording_stem(path: &Path) -> String {
+    let name = path.file_name().map_or_else(
+        || "recording".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    RECORDING_SUFFIXES
+        .iter()
+        .rev()
+        .find_map(|s| name.strip_suffix(s).filter(|stem| !stem.is_empty()))
+        .map(str::to_string)
+        .unwrap_or_else(|| {
+            path.file_stem()
+                .map_or(name.clone(), |s| s.to_string_lossy().into_owned())
+        })
 }
 
 /// What a damaged recording could not give: where a file stopped being

@@ -69,10 +69,7 @@ impl Default for ExportOptions {
 
 /// The output file of a recording: `<dir>/<input stem>.umbmark.mcap`.
 pub fn output_path(dir: &Path, input: &Path) -> PathBuf {
-    let stem = input
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "recording".to_string());
+    let stem = input::recording_stem(input);
     dir.join(format!("{stem}.umbmark.mcap"))
 }
 
@@ -145,6 +142,8 @@ fn copy_with_odometry(
         messages.into()
     };
     let mut decoder = SampleDecoder::new(input, decode);
+    let mut wheel_samples = 0_u64;
+    let mut skipped = None;
     let mut last_log_time = 0;
     let mut current_file = None;
     let mut encoder_channels = std::collections::BTreeSet::new();
@@ -185,9 +184,15 @@ fn copy_with_odometry(
             return Ok(());
         }
         let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
-        let Some(Sample::Encoder(sample)) = decoder.sample(encoders, data, log_time_ns) else {
-            return Ok(());
+        let sample = match decoder.decode_one(encoders, data, log_time_ns) {
+            Ok(Some(Sample::Encoder(sample))) => sample,
+            Ok(_) => return Ok(()),
+            Err(reason) => {
+                skipped.get_or_insert(reason);
+                return Ok(());
+            }
         };
+        wheel_samples += 1;
         // The poses of a sample are logged when its message was.
         poses_out.source(sample.time_ns, header.log_time);
         for poses in streams.push(sample) {
@@ -195,6 +200,14 @@ fn copy_with_odometry(
         }
         Ok(())
     })?;
+    if wheel_samples == 0 {
+        // The copy is dropped unfinished: nothing is left at the destination.
+        return Err(super::OutputError::NoWheelSamples {
+            path: input.to_path_buf(),
+            topic: encoders.topic.clone(),
+            reason: skipped,
+        });
+    }
     for poses in streams.finish() {
         poses_out.write(&mut out, &poses, last_log_time)?;
     }
@@ -285,7 +298,7 @@ pub fn write_calibrated(
         destination,
         OdometrySource {
             encoders: &input.selection.encoders,
-            decode: calibration.run.robot.decode_options(),
+            decode: input.robot.decode_options(&input.selection),
             frame_id,
             streams,
         },
@@ -386,40 +399,92 @@ fn scene_messages<'a>(
 /// Writes a copy of `input` with the odometry of `robot` before and after
 /// `correction` (`umbmark correct`). The odometry starts at the first
 /// ground-truth pose when the recording has one, else at the origin of
-/// frame `odom`. Returns the copy and what a damaged input could not give.
+/// A corrected copy written, with what the reader should know.
+#[derive(Debug)]
+pub struct CorrectedCopy {
+    /// The copy.
+    pub path: PathBuf,
+    /// What a damaged input could not give.
+    pub damage: input::Damage,
+    /// Warnings (a robot other than the calibration's).
+    pub warnings: Vec<String>,
+}
+
+/// What `correct` applies, and to which robot.
+#[derive(Debug, Clone, Copy)]
+pub struct CorrectionToApply<'a> {
+    /// The robot the calibration was made for.
+    pub robot: &'a RobotParams,
+    /// The correction.
+    pub correction: &'a Correction,
+}
+
+/// Writes a copy of `input` with the nominal and corrected odometry,
+/// the wheel source chosen as `calibrate` chooses it (`select`, the
+/// recording's parameters and `robot_file`). Refused when the wheels give no
+/// sample; warns when the recording's robot is not the calibration's.
 pub fn write_corrected(
     input: &Path,
-    robot: &RobotParams,
-    correction: &Correction,
+    apply: CorrectionToApply<'_>,
     select: &input::SelectOptions,
+    robot_file: Option<&Path>,
     destination: &Path,
     all_inputs: &[PathBuf],
     options: ExportOptions,
-) -> Result<(PathBuf, input::Damage)> {
+) -> Result<CorrectedCopy> {
     let summary = input::quick_summary(input)?;
-    let encoders = input::select_role(
-        &summary,
-        input::Role::WheelEncoder,
-        select.encoders_topic.as_deref(),
-    )?;
-    let decode = robot.decode_options();
-    let (start, frame_id) = match input::select_channels(&summary, select) {
-        Ok(selection) => first_pose(&summary, &selection, &decode)?,
-        Err(_) => (Pose2::identity(), "odom".to_string()),
-    };
-    let mut robot = robot.clone();
-    if encoders.kind == input::ChannelKind::JointState {
-        robot.ticks_per_rev = input::JOINT_TICKS_PER_REV;
-        robot.counter_bits = None;
+    // The recording's parameters over the calibration's: a ROS 2 bag
+    // without its own takes the calibration's robot.
+    let mut raw = crate::config::RawParams::default();
+    raw.add_metadata(
+        PathBuf::from("the calibration's robot"),
+        &apply.robot.to_metadata(),
+    );
+    let own = crate::calibrate::raw_params(&summary, robot_file)?;
+    raw.extend(&own);
+    let select = raw.select_options(select);
+    let candidates = input::Candidates::of(&summary, &select)?;
+    let encoders = candidates.choose(input::Role::WheelEncoder)?;
+    let robot = crate::calibrate::resolve_params(&raw, encoders.kind)?;
+    let mut warnings = Vec::new();
+    let differs = |a: f64, b: f64| (a - b).abs() > 1e-9 * a.abs().max(b.abs());
+    if differs(robot.wheelbase_m, apply.robot.wheelbase_m)
+        || differs(robot.wheel_diameter_m, apply.robot.wheel_diameter_m)
+    {
+        warnings.push(format!(
+            "{}: the calibration was made for a robot of wheelbase {} m and wheel diameter {} m; this recording's is {} m and {} m; its correction is applied as it was made (wheelbase {:.6} m, c_l {:.6}, c_r {:.6})",
+            input.display(),
+            apply.robot.wheelbase_m,
+            apply.robot.wheel_diameter_m,
+            robot.wheelbase_m,
+            robot.wheel_diameter_m,
+            apply.correction.wheelbase_m,
+            apply.correction.c_l,
+            apply.correction.c_r,
+        ));
     }
+    let selection = candidates.selection().ok();
+    let decode = match &selection {
+        Some(selection) => robot.decode_options(selection),
+        None => robot.decode_options(&input::Selection {
+            encoders: encoders.clone(),
+            ground_truth: encoders.clone(),
+            static_transforms: None,
+            tf_frames: None,
+        }),
+    };
+    let (start, frame_id) = match &selection {
+        Some(selection) => first_pose(&summary, selection, &decode)?,
+        None => (Pose2::identity(), "odom".to_string()),
+    };
     let nominal = OdometryParams::nominal(&robot);
     let corrected = OdometryParams::corrected(
         &robot,
-        correction.c_l,
-        correction.c_r,
-        correction.wheelbase_m,
+        apply.correction.c_l,
+        apply.correction.c_r,
+        apply.correction.wheelbase_m,
     );
-    copy_with_odometry(
+    let (path, damage) = copy_with_odometry(
         input,
         &summary.profile,
         all_inputs,
@@ -446,7 +511,12 @@ pub fn write_corrected(
             metadata: None,
             attachment: None,
         },
-    )
+    )?;
+    Ok(CorrectedCopy {
+        path,
+        damage,
+        warnings,
+    })
 }
 
 /// The first ground-truth pose of a recording and its frame.

@@ -55,6 +55,18 @@ pub enum OutputError {
     /// A lap's samples could not be read back.
     #[error(transparent)]
     Calibrate(#[from] crate::calibrate::CalibrateError),
+    /// The wheel source gave no sample: a copy would have no odometry.
+    #[error(
+        "{}: no wheel sample could be read from {topic}{}; nothing was written",
+        .path.display(),
+        .reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default()
+    )]
+    NoWheelSamples {
+        path: PathBuf,
+        topic: String,
+        /// What the skipped messages said, if any.
+        reason: Option<String>,
+    },
     /// A figure could not be drawn.
     #[error("cannot draw {figure}: {source}")]
     Render {

@@ -100,10 +100,7 @@ impl OdometryStreams {
             return None;
         }
         self.last_written_ns = Some(sample.time_ns);
-        let pose = |reckoner: &DeadReckoner| PoseSample {
-            time_ns: sample.time_ns,
-            pose_in_world: reckoner.pose(),
-        };
+        let pose = |reckoner: &DeadReckoner| PoseSample::at(sample.time_ns, reckoner.pose());
         Some([pose(&self.raw), pose(&self.corrected)])
     }
 }

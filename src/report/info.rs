@@ -1,11 +1,11 @@
 //! The text of `umbmark info`: what a recording holds and which channels a
 //! run would use.
 //!
-//! In: a [`RecordingSummary`] and the channel choices. Out: text.
+//! In: a [`RecordingSummary`] and the ranked [`Candidates`]. Out: text.
 
 use std::io::{self, Write};
 
-use crate::input::{ReadError, RecordingSummary, SelectedChannel};
+use crate::input::{Candidate, Candidates, ReadError, RecordingSummary, Role};
 
 /// A time in seconds, exactly as the integer nanoseconds give it.
 fn time(ns: Option<u64>) -> String {
@@ -18,11 +18,29 @@ fn messages(count: u64) -> String {
     format!("{count} message{}", if count == 1 { "" } else { "s" })
 }
 
-/// Writes the summary of one recording.
+/// The candidates of a role, best first: each ranked with what it is, or
+/// passed over with why.
+fn write_candidates(candidates: &[Candidate], out: &mut impl Write) -> io::Result<()> {
+    let mut place = 0;
+    for c in candidates {
+        match (&c.rank, &c.passed_over) {
+            (Some(_), _) => {
+                place += 1;
+                writeln!(out, "    {place}. {} [{}]", c.label, c.what)?;
+            }
+            (None, Some(reason)) => writeln!(out, "    -  {}: passed over: {reason}", c.label)?,
+            (None, None) => {}
+        }
+    }
+    Ok(())
+}
+
+/// Writes the summary of one recording and the channels a run would read:
+/// the candidates of each role ranked (rank 1 is preferred), the others
+/// with why they are passed over.
 pub fn write_text(
     summary: &RecordingSummary,
-    encoders: &Result<SelectedChannel, ReadError>,
-    ground_truth: &Result<SelectedChannel, ReadError>,
+    candidates: &Result<Candidates, ReadError>,
     out: &mut impl Write,
 ) -> io::Result<()> {
     writeln!(out, "{}", summary.path.display())?;
@@ -98,12 +116,21 @@ pub fn write_text(
             a.name, a.media_type, a.size_bytes
         )?;
     }
-    let role = |choice: &Result<SelectedChannel, ReadError>| match choice {
-        Ok(channel) => channel.topic.clone(),
+    let choice = |role: Role| match candidates {
+        Ok(candidates) => match candidates.choose(role) {
+            Ok(channel) => channel.topic,
+            Err(error) => format!("none ({error})"),
+        },
         Err(error) => format!("none ({error})"),
     };
-    writeln!(out, "  encoders: {}", role(encoders))?;
-    writeln!(out, "  ground truth: {}", role(ground_truth))?;
+    writeln!(out, "  encoders: {}", choice(Role::WheelEncoder))?;
+    if let Ok(candidates) = candidates {
+        write_candidates(&candidates.wheels, out)?;
+    }
+    writeln!(out, "  ground truth: {}", choice(Role::GroundTruth))?;
+    if let Ok(candidates) = candidates {
+        write_candidates(&candidates.ground_truth, out)?;
+    }
     if let Some(cut) = &summary.cut {
         writeln!(
             out,

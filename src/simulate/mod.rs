@@ -565,10 +565,7 @@ fn sample(
                 pose.translation.y + noise(config.ground_truth_noise_m, rng),
                 heading_rad(&pose) + noise(config.ground_truth_noise_rad, rng),
             );
-            ground_truth.push(PoseSample {
-                time_ns: t_ns,
-                pose_in_world: noisy,
-            });
+            ground_truth.push(PoseSample::at(t_ns, noisy));
             j += 1;
         }
     }

@@ -270,7 +270,7 @@ fn info_reads_every_layout_variant_and_calibrate_refuses_them() {
         assert!(
             stderr.contains("no wheel-encoder channel")
                 && stderr.contains(&name)
-                && stderr.contains("umbmark reads umbmark.WheelEncoders (protobuf) or sensor_msgs/msg/JointState (cdr)"),
+                && stderr.contains("umbmark reads umbmark.WheelEncoders (protobuf), sensor_msgs/msg/JointState (cdr"),
             "{name}: {stderr}"
         );
         assert_eq!(stderr.lines().count(), 1, "{name}: one line: {stderr}");

@@ -288,14 +288,13 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
     common::assert_exit(&output, 0);
     let written = out.join("run/run.umbmark.mcap");
     let summary = input::quick_summary(&written).unwrap();
-    let selection = input::select_channels(
-        &summary,
-        &input::SelectOptions {
-            encoders_topic: None,
-            ground_truth_topic: Some("/umbmark/odometry/raw".into()),
-        },
-    )
-    .unwrap();
+    // umbmark's odometry is never chosen as a ground truth: it is read here
+    // by a selection made by hand.
+    let mut selection = input::select_channels(&summary, &input::SelectOptions::default()).unwrap();
+    selection.ground_truth = input::SelectedChannel {
+        topic: "/umbmark/odometry/raw".into(),
+        kind: input::ChannelKind::PoseInFrame,
+    };
     let mut raw: Vec<(i64, Pose2)> = Vec::new();
     input::read_samples(&summary, &selection, &Default::default(), |sample| {
         if let Sample::Pose(p) = sample {
