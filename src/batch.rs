@@ -45,6 +45,8 @@ pub struct BatchOptions {
     pub out: PathBuf,
     /// Write the reports only, no MCAP copies.
     pub report_only: bool,
+    /// The node the `controller.yaml` parameters are for.
+    pub controller_node: String,
 }
 
 /// How a run ended.
@@ -203,6 +205,9 @@ fn write_outputs(
         ("report.json", json.clone().into_bytes()),
         ("report.md", markdown),
     ];
+    for (name, text) in report::controller::parameter_files(calibration, &options.controller_node) {
+        files.push((name, text.into_bytes()));
+    }
     for (name, svg) in figures {
         files.push((
             name,

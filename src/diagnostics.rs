@@ -82,6 +82,15 @@ pub enum Warning {
     TruthDuplicates { input: PathBuf, count: u64 },
     /// JointState messages without the wheel joints were skipped.
     JointStatesSkipped { input: PathBuf, count: u64 },
+    /// The wheel travel was rebuilt (from velocities, or from a wheel
+    /// controller's poses), not read as counts or angles.
+    WheelsRebuilt {
+        input: PathBuf,
+        /// The wheel source's topic.
+        topic: String,
+        /// What it was rebuilt from.
+        source: crate::input::WheelSource,
+    },
     /// TF messages held no transform between the configured frames.
     TransformsUnresolved {
         input: PathBuf,
@@ -134,6 +143,7 @@ impl Diagnostic for Warning {
             Warning::Encoders { problem, .. } => problem.code(),
             Warning::TruthDuplicates { .. } => "ground_truth_duplicates",
             Warning::JointStatesSkipped { .. } => "joint_states_skipped",
+            Warning::WheelsRebuilt { .. } => "wheels_rebuilt",
             Warning::TransformsUnresolved { .. } => "transforms_unresolved",
             Warning::Undecodable { .. } => "messages_undecodable",
             Warning::LapUnsettled { .. } => "lap_unsettled",
@@ -164,6 +174,24 @@ impl fmt::Display for Warning {
                 "{}: {count} JointState messages lacked a wheel joint or had name and position of different lengths, and were skipped",
                 input.display()
             ),
+            Warning::WheelsRebuilt {
+                input,
+                topic,
+                source,
+            } => write!(
+                f,
+                "{}: the wheel travel comes from {topic}, {source}: {}",
+                input.display(),
+                match source {
+                    crate::input::WheelSource::JointVelocities => {
+                        "less exact than positions (the integration lags the motion by half a sample period, which moves the dead-reckoned path and its return by a fraction of a sample's travel)"
+                    }
+                    crate::input::WheelSource::ControllerOdometry => {
+                        "exact when the controller published every update and ran with the wheelbase, wheel diameter and multipliers of the --robot file; approximate when it published less often (each interval is taken as one arc)"
+                    }
+                    _ => "",
+                }
+            ),
             Warning::TransformsUnresolved {
                 input,
                 count,
@@ -171,7 +199,7 @@ impl fmt::Display for Warning {
                 child,
             } => write!(
                 f,
-                "{}: {count} TF messages held no transform from {parent} to {child}",
+                "{}: {count} TF lookups from {parent} to {child} could not be made (a link without a sample before the time, or its samples more than 10 s apart)",
                 input.display()
             ),
             Warning::Undecodable {
@@ -439,6 +467,11 @@ mod tests {
             Warning::JointStatesSkipped {
                 input: input.clone(),
                 count: 1,
+            },
+            Warning::WheelsRebuilt {
+                input: input.clone(),
+                topic: "/joint_states".into(),
+                source: crate::input::WheelSource::JointVelocities,
             },
             Warning::TransformsUnresolved {
                 input: input.clone(),

@@ -165,6 +165,13 @@ fn recording_warnings(recording: &Recording) -> Vec<Warning> {
             count: stats.skipped_joint_states,
         });
     }
+    if let Some(source) = stats.wheel_source.filter(|s| !s.is_exact()) {
+        warnings.push(Warning::WheelsRebuilt {
+            input: input(),
+            topic: recording.selection.encoders.topic.clone(),
+            source,
+        });
+    }
     if stats.unresolved_transforms > 0 {
         let decode = recording.robot.decode_options(&recording.selection);
         warnings.push(Warning::TransformsUnresolved {

@@ -70,7 +70,8 @@ impl GroundTruthTrack {
 
     /// The pose where the robot stood at rest from `from_ns` to `to_ns`:
     /// the median of the ground-truth samples of that stretch (robust to the
-    /// glitches and the settling of a motion-capture pose), or, where it
+    /// glitches and the settling of a motion-capture pose; those measured
+    /// inside the stretch when some are), or, where it
     /// holds none, the nearest sample on the side of the rest that `side`
     /// names, within the largest gap.
     pub(super) fn rest_pose(
@@ -82,11 +83,16 @@ impl GroundTruthTrack {
         let first = self.samples.partition_point(|s| s.time_ns < from_ns);
         let after = self.samples.partition_point(|s| s.time_ns <= to_ns);
         if first < after {
-            let rest: Vec<Pose2> = self
-                .samples
-                .range(first..after)
-                .map(|s| s.pose_in_world)
-                .collect();
+            // Poses measured inside the rest (for a TF chain: every link
+            // sampled inside it) are preferred to poses interpolated from
+            // samples outside it.
+            let inside = |s: &&PoseSample| s.measured_ns[0] >= from_ns && s.measured_ns[1] <= to_ns;
+            let in_range = || self.samples.range(first..after);
+            let rest: Vec<Pose2> = if in_range().any(|s| inside(&s)) {
+                in_range().filter(inside).map(|s| s.pose_in_world).collect()
+            } else {
+                in_range().map(|s| s.pose_in_world).collect()
+            };
             return Ok(median_pose(&rest));
         }
         match side {
@@ -145,4 +151,27 @@ fn median_pose(poses: &[Pose2]) -> Pose2 {
             median(relative.iter().map(|p| p.translation.y).collect()),
             median(relative.iter().map(heading_rad).collect()),
         )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rest_prefers_poses_measured_inside_it() {
+        let mut track = GroundTruthTrack::new(1_000);
+        // Two poses at 10 and 20 measured at once; one at 15 interpolated
+        // from link samples at 5 and 30, outside the rest from 8 to 25.
+        track.push(PoseSample::at(10, pose2(1.0, 0.0, 0.0)));
+        track.push(PoseSample::at(20, pose2(1.0, 0.0, 0.0)));
+        track.push(PoseSample {
+            measured_ns: [5, 30],
+            ..PoseSample::at(15, pose2(9.0, 0.0, 0.0))
+        });
+        let pose = track.rest_pose(8, 25, RestSide::Before).unwrap();
+        assert_eq!(pose.translation.x, 1.0);
+        // With none measured inside, the interpolated ones stand.
+        let pose = track.rest_pose(14, 16, RestSide::Before).unwrap();
+        assert_eq!(pose.translation.x, 9.0);
+    }
 }

@@ -50,6 +50,10 @@ pub struct RunArgs {
     /// Write the reports only, no calibrated MCAP copies.
     #[arg(long)]
     pub report_only: bool,
+    /// The node `controller.yaml` holds parameters for (a namespace may be
+    /// part of it: `/robot1/diff_drive_controller`).
+    #[arg(long, value_name = "NAME", default_value = umbmark::report::controller::DEFAULT_CONTROLLER_NODE)]
+    pub controller_node: String,
     /// A damaged recording (cut short, corrupt chunks) is an error, not a warning.
     #[arg(long)]
     pub strict: bool,
@@ -80,6 +84,7 @@ impl From<&RunArgs> for BatchOptions {
             export: ExportOptions::from(&args.export),
             out: args.out.out.clone(),
             report_only: args.report_only,
+            controller_node: args.controller_node.clone(),
         }
     }
 }

@@ -54,7 +54,7 @@ pub struct TfChain {
     up_from_child: Vec<String>,
     /// From the parent upwards: each link's child frame.
     up_from_parent: Vec<String>,
-    /// Every link of the chain.
+    /// Every link of the chain, from the parent to the child.
     pub links: Vec<TfLink>,
 }
 
@@ -174,9 +174,10 @@ impl TfTree {
         let in_parent = from_parent.iter().position(|f| *f == from_child[common])?;
         let up_from_child: Vec<String> = from_child[..common].to_vec();
         let up_from_parent: Vec<String> = from_parent[..in_parent].to_vec();
-        let links = up_from_child
+        // From the parent to the child: up from the parent, down to the child.
+        let links = up_from_parent
             .iter()
-            .chain(&up_from_parent)
+            .chain(up_from_child.iter().rev())
             .map(|frame| {
                 let (parent, moving) = self.parent_of(frame).expect("on the ancestry");
                 TfLink {

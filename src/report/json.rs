@@ -30,6 +30,10 @@ pub struct Report {
     pub schema_version: u32,
     /// The recordings of the run.
     pub input: Vec<PathBuf>,
+    /// What each recording was read from: the wheel source and the ground
+    /// truth (absent in reports of older versions).
+    #[serde(default)]
+    pub sources: Vec<SourceReport>,
     /// The robot's nominal parameters.
     pub robot: RobotReport,
     /// The laps, by recording then start time.
@@ -56,6 +60,55 @@ pub struct Report {
     pub random_error: Option<NoiseReport>,
     /// Things the user should know.
     pub warnings: Vec<Notice>,
+}
+
+/// The channels one recording was read from.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SourceReport {
+    /// The recording.
+    pub input: PathBuf,
+    /// The wheel source's topic.
+    pub wheels_topic: String,
+    /// What the wheel travel was read from: `encoder-counts`,
+    /// `joint-positions`, `joint-velocities` (integrated) or
+    /// `controller-odometry` (recovered from the controller's poses).
+    pub wheels_source: Option<String>,
+    /// Whether the travel is exactly the encoders' (counts or angles), not
+    /// rebuilt from velocities or poses.
+    pub wheels_exact: bool,
+    /// The ground truth's topic.
+    pub ground_truth_topic: String,
+    /// How it was decoded.
+    pub ground_truth_kind: String,
+    /// The frame the ground truth is given in.
+    pub ground_truth_frame: Option<String>,
+    /// For a TF ground truth: the links of the chain, `parent -> child`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tf_chain: Vec<String>,
+}
+
+impl SourceReport {
+    fn of(recording: &crate::calibrate::Recording) -> Self {
+        let stats = &recording.stats;
+        Self {
+            input: recording.input.path.clone(),
+            wheels_topic: recording.selection.encoders.topic.clone(),
+            wheels_source: stats.wheel_source.map(|s| serde_name(&s)),
+            wheels_exact: stats.wheel_source.is_some_and(|s| s.is_exact()),
+            ground_truth_topic: recording.selection.ground_truth.topic.clone(),
+            ground_truth_kind: serde_name(&recording.selection.ground_truth.kind),
+            ground_truth_frame: stats.ground_truth_frame.clone(),
+            tf_chain: stats.tf_chain.iter().map(ToString::to_string).collect(),
+        }
+    }
+}
+
+/// The name of a unit enum variant as report.json writes it.
+fn serde_name(value: &impl serde::Serialize) -> String {
+    serde_json::to_value(value)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
 }
 
 /// A stretch of motion that is not a lap, and why.
@@ -320,6 +373,12 @@ impl Report {
                 .recordings
                 .iter()
                 .map(|i| i.input.path.clone())
+                .collect(),
+            sources: calibration
+                .run
+                .recordings
+                .iter()
+                .map(SourceReport::of)
                 .collect(),
             robot: robot_report(
                 &calibration.run.robot,

@@ -5,6 +5,7 @@
 //! summary ([`summary`]); renderers write to `impl Write` or return values,
 //! so they are tested without files.
 
+pub mod controller;
 pub mod foxglove;
 pub mod info;
 pub mod json;

@@ -14,5 +14,6 @@ mod properties;
 mod real;
 mod rest_to_rest;
 mod ros2;
+mod ros2_robot;
 mod uncertainty;
 mod write_back;

@@ -102,7 +102,14 @@ fn report_only_writes_no_recording() {
     files.sort();
     assert_eq!(
         files,
-        ["paths.svg", "report.json", "report.md", "return-errors.svg"]
+        [
+            "controller-exact.yaml",
+            "controller.yaml",
+            "paths.svg",
+            "report.json",
+            "report.md",
+            "return-errors.svg"
+        ]
     );
 }
 
