@@ -214,23 +214,20 @@ fn unsettled_laps(recordings: &[Recording], laps: &[MeasuredLap]) -> Vec<Warning
 }
 
 /// A side length L that the odometry's legs contradict (no lap is found,
-/// and the legs it rejected are far from L) is a parameter error.
+/// and the legs it rejected are of one length far from L: a square of
+/// another side) is a parameter error. Legs of many lengths are not a
+/// square at all, and say nothing of L.
 fn wrong_side(robot: &RobotParams, recordings: &[Recording]) -> Result<()> {
     let Some(side_m) = robot.square_side_m else {
         return Ok(());
     };
-    let mut legs: Vec<f64> = recordings
+    let legs: Vec<f64> = recordings
         .iter()
         .flat_map(|r| r.rejected_legs_m.iter().copied())
         .collect();
-    legs.sort_by(f64::total_cmp);
-    let Some(&median) = legs.get(legs.len() / 2) else {
+    let Some((median, ratio)) = contradicted_side(side_m, legs.clone()) else {
         return Ok(());
     };
-    let ratio = median / side_m;
-    if (0.5..=2.0).contains(&ratio) {
-        return Ok(());
-    }
     Err(config::ConfigError::Invalid {
         key: "square_side_m".to_string(),
         value: side_m.to_string(),
@@ -240,9 +237,44 @@ fn wrong_side(robot: &RobotParams, recordings: &[Recording]) -> Result<()> {
             .cloned()
             .unwrap_or_else(|| "the robot parameters".to_string()),
         reason: format!(
-            "the odometry drove legs of {median:.3} m (median of {} legs), {ratio:.3} times L",
+            "the odometry drove {} legs of one length, {median:.3} m (median), {ratio:.3} times L: a square of another side",
             legs.len()
         ),
     }
     .into())
+}
+
+/// The median leg and its ratio to `side_m`, when at least four legs are
+/// of one length (their middle half within 20% of the median) and that
+/// length is not within a factor 2 of `side_m`.
+fn contradicted_side(side_m: f64, mut legs: Vec<f64>) -> Option<(f64, f64)> {
+    if legs.len() < 4 {
+        return None;
+    }
+    legs.sort_by(f64::total_cmp);
+    let n = legs.len();
+    let median = legs[n / 2];
+    let spread = legs[(3 * n) / 4] - legs[n / 4];
+    let ratio = median / side_m;
+    (spread <= 0.2 * median && !(0.5..=2.0).contains(&ratio)).then_some((median, ratio))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::contradicted_side;
+
+    #[test]
+    fn only_legs_of_one_length_far_from_l_contradict_it() {
+        // A 1 m square driven with L = 4: L is wrong.
+        let square = vec![1.01, 0.99, 1.0, 1.02, 0.98, 1.0, 1.0, 0.99];
+        let (median, ratio) = contradicted_side(4.0, square.clone()).unwrap();
+        assert!((median - 1.0).abs() < 0.02 && (ratio - 0.25).abs() < 0.01);
+        // The same legs with L = 1: nothing to say.
+        assert!(contradicted_side(1.0, square).is_none());
+        // Ordinary driving, legs of every length: no square, L not blamed.
+        let drive = vec![15.9, 0.4, 3.2, 7.7, 0.9, 22.0, 1.6, 5.1];
+        assert!(contradicted_side(1.0, drive).is_none());
+        // Too few legs to tell.
+        assert!(contradicted_side(1.0, vec![15.9, 15.8]).is_none());
+    }
 }

@@ -249,7 +249,8 @@ pub enum Role {
 }
 
 impl Role {
-    fn flag(self) -> &'static str {
+    /// The flag that chooses the channel of this role.
+    pub fn flag(self) -> &'static str {
         match self {
             Role::WheelEncoder => "--encoders TOPIC",
             Role::GroundTruth => "--ground-truth TOPIC",

@@ -586,6 +586,10 @@ fn wheel_candidate(
         Some("no messages".to_string())
     } else if kind == ChannelKind::ControllerOdometry {
         match looked.frames.get(&channel.topic) {
+            Some(_) if is_filter(&channel.topic) => Some(
+                "an odometry filter's output (it fuses other sensors with the wheels), not the wheel controller's"
+                    .to_string(),
+            ),
             Some(frame) if frame == options.odom_frame() => None,
             Some(frame) => Some(format!(
                 "its poses are in frame {frame:?}, not the odometry frame {:?}: not the wheels' odometry",
@@ -603,6 +607,21 @@ fn wheel_candidate(
     };
     c.rank = c.passed_over.is_none().then_some(rank);
     Some(c)
+}
+
+/// Whether a topic's name says it is a state estimator's output
+/// (`robot_localization`'s `/odometry/filtered`, an EKF), not a controller's.
+fn is_filter(topic: &str) -> bool {
+    const FILTERS: &[&str] = &[
+        "filtered",
+        "ekf",
+        "ukf",
+        "fused",
+        "robot_localization",
+        "combined",
+    ];
+    let topic = topic.to_lowercase();
+    FILTERS.iter().any(|f| topic.contains(f))
 }
 
 /// Why a `JointState` with these joints cannot give the wheels unnamed:
@@ -667,8 +686,7 @@ fn truth_candidate(
             .tf_child_frame
             .clone()
             .unwrap_or_else(|| DEFAULT_TF_CHILD_FRAME.to_string());
-        let root = looked.tf.root_of(&child);
-        let frames = configured_frames(options, Some(root));
+        let frames = configured_frames(options, looked.tf.fixed_frame_for(&child));
         let chain = looked.tf.chain(&frames.parent, &frames.child);
         c.tf_frames = Some(frames.clone());
         let Some(chain) = chain else {
@@ -751,4 +769,77 @@ fn truth_candidate(
 /// Chooses the wheel source and the ground truth of a recording.
 pub fn select_channels(summary: &RecordingSummary, options: &SelectOptions) -> Result<Selection> {
     Candidates::of(summary, options)?.selection()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn channel(topic: &str, schema: &str, schema_encoding: &str, encoding: &str) -> ChannelSummary {
+        ChannelSummary {
+            id: 1,
+            topic: topic.to_string(),
+            schema_name: schema.to_string(),
+            schema_encoding: schema_encoding.to_string(),
+            message_encoding: encoding.to_string(),
+            message_count: 10,
+            first_log_time_ns: None,
+            last_log_time_ns: None,
+        }
+    }
+
+    #[test]
+    fn channels_of_encodings_umbmark_does_not_read_are_passed_over_with_why() {
+        let mut summary =
+            RecordingSummary::empty(std::path::Path::new("run.mcap"), Vec::new(), None);
+        summary.channels = vec![
+            channel("/joint_states", "sensor_msgs/JointState", "ros1msg", "ros1"),
+            channel("/odom", "nav_msgs/Odometry", "ros1msg", "ros1"),
+            channel("/pose", "foxglove.PoseInFrame", "jsonschema", "json"),
+            channel("/camera", "sensor_msgs/Image", "ros1msg", "ros1"),
+        ];
+        let candidates = Candidates::of(&summary, &SelectOptions::default()).unwrap();
+        let truth: Vec<&str> = candidates
+            .ground_truth
+            .iter()
+            .map(|c| c.topic.as_str())
+            .collect();
+        assert_eq!(truth, ["/odom", "/pose"], "an image is no candidate");
+        let odom = &candidates.ground_truth[0];
+        let reason = odom.passed_over.as_deref().unwrap();
+        assert!(
+            reason.contains("encoded \"ros1\"") && reason.contains("rosbags-convert"),
+            "{reason}"
+        );
+        assert!(candidates.wheels.iter().all(|c| c.rank.is_none()));
+        let error = candidates
+            .choose(Role::GroundTruth)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("passed over: /odom (nav_msgs/Odometry, ros1): umbmark does not read"),
+            "{error}"
+        );
+        assert!(
+            error.contains("/pose (foxglove.PoseInFrame, json)"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn origins_rank_motion_capture_before_unknown_before_localisation() {
+        assert_eq!(
+            Origin::of(["/vicon/robot/pose", "world"]),
+            Origin::MotionCapture
+        );
+        assert_eq!(
+            Origin::of(["/ground_truth/odom", "map"]),
+            Origin::SimulatorTruth
+        );
+        assert_eq!(Origin::of(["/amcl_pose", "map"]), Origin::Localisation);
+        assert_eq!(Origin::of(["/robot_pose", "world"]), Origin::Unknown);
+        assert!(Origin::MotionCapture.rank() < Origin::Unknown.rank());
+        assert!(Origin::Unknown.rank() < Origin::Localisation.rank());
+        assert!(is_filter("/odometry/filtered") && !is_filter("/diff_drive_controller/odom"));
+    }
 }

@@ -130,7 +130,7 @@ pub struct RecordingSummary {
 
 impl RecordingSummary {
     /// A summary of nothing yet.
-    fn empty(path: &Path, files: Vec<PathBuf>, bag: Option<BagInfo>) -> Self {
+    pub(super) fn empty(path: &Path, files: Vec<PathBuf>, bag: Option<BagInfo>) -> Self {
         Self {
             path: path.to_path_buf(),
             files,

@@ -166,6 +166,23 @@ impl TfTree {
         self.ancestry(frame).pop().expect("not empty")
     }
 
+    /// The fixed frame for `child`: the topmost frame above it, or, when
+    /// the tree does not hold it, the root most links lead to.
+    pub fn fixed_frame_for(&self, child: &str) -> Option<String> {
+        let root = self.root_of(child);
+        if root != child {
+            return Some(root);
+        }
+        let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+        for link in self.links() {
+            *counts.entry(self.root_of(&link.child)).or_default() += 1;
+        }
+        counts
+            .into_iter()
+            .max_by_key(|(_, n)| *n)
+            .map(|(root, _)| root)
+    }
+
     /// The chain from `parent` to `child`, if the tree connects them.
     pub fn chain(&self, parent: &str, child: &str) -> Option<TfChain> {
         let from_child = self.ancestry(child);

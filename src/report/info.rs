@@ -119,6 +119,15 @@ pub fn write_text(
     let choice = |role: Role| match candidates {
         Ok(candidates) => match candidates.choose(role) {
             Ok(channel) => channel.topic,
+            // The candidates below say why each is passed over.
+            Err(ReadError::NoChannel { expected, .. }) => {
+                format!("none (no channel umbmark can use; it reads {expected})")
+            }
+            Err(ReadError::AmbiguousChannel { candidates, .. }) => format!(
+                "none ({} candidates of the same rank: choose one with {})",
+                candidates.len(),
+                role.flag()
+            ),
             Err(error) => format!("none ({error})"),
         },
         Err(error) => format!("none ({error})"),

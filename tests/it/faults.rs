@@ -355,7 +355,7 @@ fn a_side_length_off_by_orders_of_magnitude_names_the_key_and_file() {
     assert!(
         stderr.contains("square_side_m")
             && stderr.contains("robot.toml")
-            && stderr.contains("legs of 2.0"),
+            && stderr.contains("legs of one length, 2.0"),
         "{stderr}"
     );
 }

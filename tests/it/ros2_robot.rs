@@ -396,3 +396,92 @@ fn correct_reads_every_wheel_source_and_refuses_an_empty_copy() {
         text(&output.stderr)
     );
 }
+
+#[test]
+fn info_explains_a_husky_bag_and_a_turtlebot4_bag() {
+    let info = |name: &str, robot: Option<&Path>| {
+        let path = bag(name);
+        let mut args = vec!["info".to_string(), path.to_str().unwrap().to_string()];
+        if let Some(robot) = robot {
+            args.extend(["--robot".to_string(), robot.to_str().unwrap().to_string()]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let output = umbmark(&args);
+        common::assert_exit(&output, 0);
+        text(&output.stdout)
+    };
+    // Four wheel joints, the controller's odometry, an EKF's, TF from odom
+    // only: the wheels from the controller, and no ground truth at all.
+    let husky = info("husky-like", None);
+    for expected in [
+        "encoders: /husky_velocity_controller/odom",
+        "/joint_states (sensor_msgs/msg/JointState, cdr): passed over: 2 joint names contain \"left\"",
+        "/odometry/filtered (nav_msgs/msg/Odometry, cdr): passed over: an odometry filter's output",
+        "ground truth: none (no channel umbmark can use",
+        "/odometry/filtered (nav_msgs/msg/Odometry, cdr): passed over: its poses are in frame \"odom\"",
+        "/tf (tf2_msgs/msg/TFMessage, cdr): passed over: the chain from odom to base_link moves only by odometry links",
+    ] {
+        assert!(husky.contains(expected), "missing {expected:?} in\n{husky}");
+    }
+    // A TurtleBot 4 under nav2: the Create 3's wheel-drop joints hide the
+    // wheels; AMCL before the localiser's TF chain.
+    let tb4 = info("turtlebot4-like", None);
+    for expected in [
+        "encoders: /odom",
+        "ground truth: /amcl_pose",
+        "1. /amcl_pose (geometry_msgs/msg/PoseWithCovarianceStamped, cdr) [localisation; frame map]",
+        "2. /tf (tf2_msgs/msg/TFMessage, cdr) [localisation; chain map -> odom, odom -> base_link]",
+    ] {
+        assert!(tb4.contains(expected), "missing {expected:?} in\n{tb4}");
+    }
+    // Naming the wheel joints makes them the wheel source.
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("tb4.toml");
+    std::fs::write(
+        &robot,
+        "wheelbase_m = 0.233\nwheel_diameter_m = 0.072\nleft_joint = \"left_wheel_joint\"\nright_joint = \"right_wheel_joint\"\n",
+    )
+    .unwrap();
+    let named = info("turtlebot4-like", Some(&robot));
+    assert!(named.contains("encoders: /joint_states"), "{named}");
+}
+
+#[test]
+fn a_tf_ground_truth_without_the_chain_says_which_links_there_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("robot.toml");
+    let base = std::fs::read_to_string(controller_toml()).unwrap();
+    std::fs::write(
+        &robot,
+        format!("{base}ground_truth_child_frame = \"base_footprint\"\n"),
+    )
+    .unwrap();
+    let full = bag("full");
+    let run = |args: &[&str]| {
+        let mut all = vec![
+            "calibrate",
+            full.to_str().unwrap(),
+            "--robot",
+            robot.to_str().unwrap(),
+            "--report-only",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ];
+        all.extend(args);
+        umbmark(&all)
+    };
+    let output = run(&["--ground-truth", "/tf"]);
+    common::assert_exit(&output, 1);
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains(
+            "no ground-truth pose from /tf: no chain of transforms from map to base_footprint"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("map -> odom") && stderr.contains("odom -> base_link"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("no cw lap"), "{stderr}");
+}
