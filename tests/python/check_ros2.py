@@ -11,6 +11,13 @@
    /umbmark/odom_raw) decode with `mcap-ros2-support` from the schema in the
    file, and equal the Foxglove odometry channels; the written file passes
    `pymcap-cli doctor`.
+3. The robot-like bags of fixtures/ros2/robot/ (read with the `rosbags`
+   reader, compressed ones included): umbmark's lap errors agree with the
+   joint positions dead-reckoned here (the odometry-only bag too: its wheel
+   travel is the encoders'), with the joint velocities integrated here for
+   the velocity-only bag; and the controller.yaml umbmark writes, given to
+   the diff_drive_controller odometry of make_robot_bags.py, gives the
+   after-correction lap errors of the report.
 
 usage: check_ros2.py UMBMARK_BINARY
 """
@@ -25,6 +32,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
 
 import rest
 
@@ -159,7 +167,90 @@ def check_written(written):
     print(f"{written.name}: {len(odom)} nav_msgs/msg/Odometry messages decode and match")
 
 
+def robot_bag_messages(name):
+    typestore = get_typestore(Stores.ROS2_HUMBLE)
+    with Reader(FIX / "robot" / name) as bag:
+        for connection, timestamp, data in bag.messages():
+            yield connection.topic, timestamp, typestore.deserialize_cdr(data, connection.msgtype)
+
+
+def robot_bag(name):
+    """Wheel angles (from positions, or velocities integrated with the
+    trapezoidal rule) and the motion-capture poses of a robot-like bag."""
+    joints, poses, last = [], [], None
+    for topic, log_time, m in robot_bag_messages(name):
+        if topic == "/joint_states":
+            names = list(m.name)
+            left, right = names.index("left_wheel_joint"), names.index("right_wheel_joint")
+            t = stamp_ns(m.header, log_time)
+            if len(m.position):
+                joints.append((t, m.position[left], m.position[right]))
+            else:
+                v = (m.velocity[left], m.velocity[right])
+                if last is None:
+                    angles = (0.0, 0.0)
+                else:
+                    dt = (t - last[0]) * 1e-9
+                    angles = tuple(a + 0.5 * (p + q) * dt for a, p, q in zip(last[2], last[1], v))
+                last = (t, v, angles)
+                joints.append((t, *angles))
+        elif topic in ("/mocap/pose", "/mocap/pose_cov"):
+            pose = m.pose.pose if topic == "/mocap/pose_cov" else m.pose
+            p, q = pose.position, pose.orientation
+            poses.append((stamp_ns(m.header, log_time), (p.x, p.y, yaw((q.w, q.x, q.y, q.z)))))
+    return joints, poses
+
+
+def controller_after(joints, poses, lap, robot_file, multipliers):
+    """A lap's return error with the controller's odometry of
+    make_robot_bags.py run with the multipliers of controller.yaml."""
+    sys.path.insert(0, str(FIX))
+    from make_robot_bags import DiffDriveOdometry
+    b, radius = robot_file["wheelbase_m"], robot_file["wheel_diameter_m"] / 2
+    odometry = DiffDriveOdometry(b * multipliers["wheel_separation_multiplier"],
+                                 radius * multipliers["left_wheel_radius_multiplier"],
+                                 radius * multipliers["right_wheel_radius_multiplier"])
+    for t, left, right in joints:
+        if lap["start_time_ns"] <= t <= lap["end_time_ns"]:
+            odometry.update_from_position(left, right)
+    ax, ay, ath = rest.absolute(poses, lap)
+    th = odometry.heading
+    return ax - odometry.x, ay - odometry.y, math.atan2(math.sin(ath - th), math.cos(ath - th))
+
+
+def check_robot_bags(binary):
+    robot_toml = FIX / "robot" / "controller.toml"
+    params = {}
+    for line in robot_toml.read_text().splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = (part.strip() for part in line.split("=", 1))
+            params[key] = float(value)
+    b, radius = params["wheelbase_m"], params["wheel_diameter_m"] / 2
+    positions = robot_bag("full")
+    for name in ("full", "file-compressed", "velocities", "odometry"):
+        joints, poses = positions if name in ("file-compressed", "odometry") else robot_bag(name)
+        with tempfile.TemporaryDirectory() as out:
+            run = subprocess.run([binary, "calibrate", str(FIX / "robot" / name), "--robot", str(robot_toml),
+                                  "--out", out, "--report-only"], capture_output=True, text=True)
+            check(run.returncode == 0, f"robot/{name}: calibrate exit {run.returncode}: {run.stderr}")
+            report = json.loads((Path(out) / name / "report.json").read_text())
+            yaml = YAML(typ="safe").load((Path(out) / name / "controller.yaml").read_text())
+        multipliers = yaml["diff_drive_controller"]["ros__parameters"]
+        check(len(report["laps"]) == 4, f"robot/{name}: {len(report['laps'])} laps")
+        for lap in report["laps"]:
+            ex, ey, eth = lap_error(joints, poses, lap, b, radius)
+            e = lap["error"]
+            check(abs(ex - e["x_m"]) < 1e-6 and abs(ey - e["y_m"]) < 1e-6 and abs(eth - e["theta_rad"]) < 1e-6,
+                  f"robot/{name} lap {lap['index']}: here ({ex}, {ey}, {eth}), umbmark {e}")
+            ax, ay, ath = controller_after(joints, poses, lap, params, multipliers)
+            a = lap["error_after"]
+            check(abs(ax - a["x_m"]) < 1e-6 and abs(ay - a["y_m"]) < 1e-6 and abs(ath - a["theta_rad"]) < 1e-6,
+                  f"robot/{name} lap {lap['index']} with controller.yaml: here ({ax}, {ay}, {ath}), umbmark {a}")
+        print(f"robot/{name}: {len(report['laps'])} laps agree, before and with controller.yaml")
+
+
 def main(binary):
+    check_robot_bags(binary)
     params = robot()
     b, radius = params["wheelbase_m"], params["wheel_diameter_m"] / 2
     for name in ("short-pose-stamped", "short-odometry", "short-tf.mcap"):
