@@ -456,29 +456,12 @@ impl SampleDecoder {
                 }
                 sample
             }
-            ChannelKind::PoseStamped => match ros2::decode::<PoseStamped>(data) {
-                Ok(m) => {
-                    self.check_frame(&channel.topic, &m.header.frame_id)?;
-                    pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose)
-                        .map_err(Issue::Undecodable)
-                }
-                Err(e) => Err(Issue::Undecodable(e)),
-            },
-            ChannelKind::PoseWithCovarianceStamped => {
-                match ros2::decode::<PoseWithCovarianceStamped>(data) {
-                    Ok(m) => {
-                        self.check_frame(&channel.topic, &m.header.frame_id)?;
-                        pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose.pose)
-                            .map_err(Issue::Undecodable)
-                    }
-                    Err(e) => Err(Issue::Undecodable(e)),
-                }
-            }
-            ChannelKind::Odometry => match ros2::decode::<Odometry>(data) {
-                Ok(m) => {
-                    self.check_frame(&channel.topic, &m.header.frame_id)?;
-                    pose(stamp_or(&m.header.stamp, log_time_ns), &m.pose.pose)
-                        .map_err(Issue::Undecodable)
+            ChannelKind::PoseStamped
+            | ChannelKind::PoseWithCovarianceStamped
+            | ChannelKind::Odometry => match stamped_pose(channel.kind, data) {
+                Ok((header, p)) => {
+                    self.check_frame(&channel.topic, &header.frame_id)?;
+                    pose(stamp_or(&header.stamp, log_time_ns), &p).map_err(Issue::Undecodable)
                 }
                 Err(e) => Err(Issue::Undecodable(e)),
             },
@@ -567,6 +550,22 @@ impl SampleDecoder {
             self.tf.chain().map(|c| c.links.clone()).unwrap_or_default(),
             self.tf.links(),
         )
+    }
+}
+
+/// The header and pose of a ROS 2 pose message (`PoseStamped`,
+/// `PoseWithCovarianceStamped`, `Odometry`'s `pose.pose`).
+pub(super) fn stamped_pose(
+    kind: ChannelKind,
+    data: &[u8],
+) -> std::result::Result<(ros2::Header, ros2::Pose), MessageError> {
+    match kind.schema_kind() {
+        ChannelKind::PoseStamped => ros2::decode::<PoseStamped>(data).map(|m| (m.header, m.pose)),
+        ChannelKind::PoseWithCovarianceStamped => {
+            ros2::decode::<PoseWithCovarianceStamped>(data).map(|m| (m.header, m.pose.pose))
+        }
+        ChannelKind::Odometry => ros2::decode::<Odometry>(data).map(|m| (m.header, m.pose.pose)),
+        other => Err(MessageError::NotPose(other)),
     }
 }
 

@@ -66,6 +66,9 @@ pub enum MessageError {
     /// A channel kind without a protobuf schema.
     #[error("{0:?} messages are not protobuf")]
     NotProtobuf(ChannelKind),
+    /// A channel kind that carries no pose.
+    #[error("{0:?} messages carry no pose")]
+    NotPose(ChannelKind),
     /// Shorter than the CDR encapsulation header.
     #[error("the message is shorter than the CDR encapsulation header")]
     CdrHeader,

@@ -12,7 +12,8 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use super::{
     ReadError, Result,
-    ros2::{self, Odometry, PoseStamped, PoseWithCovarianceStamped, TfMessage},
+    decode::stamped_pose,
+    ros2::{self, TfMessage},
     scan::{Flow, scan_records_skipping},
     select::ChannelKind,
     summary::RecordingSummary,
@@ -154,18 +155,11 @@ fn add_links(tree: &mut TfTree, data: &[u8], is_static: bool, log_time_ns: i64) 
 }
 
 /// The frame of a pose message's header.
-pub(super) fn frame_of(kind: ChannelKind, data: &[u8]) -> Option<String> {
+fn frame_of(kind: ChannelKind, data: &[u8]) -> Option<String> {
     match kind {
         ChannelKind::PoseInFrame => super::protobuf::frame_id(kind, data),
-        ChannelKind::PoseStamped => ros2::decode::<PoseStamped>(data)
+        _ => stamped_pose(kind, data)
             .ok()
-            .map(|m| m.header.frame_id),
-        ChannelKind::PoseWithCovarianceStamped => ros2::decode::<PoseWithCovarianceStamped>(data)
-            .ok()
-            .map(|m| m.header.frame_id),
-        ChannelKind::Odometry | ChannelKind::ControllerOdometry => ros2::decode::<Odometry>(data)
-            .ok()
-            .map(|m| m.header.frame_id),
-        _ => None,
+            .map(|(header, _)| header.frame_id),
     }
 }
