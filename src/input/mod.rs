@@ -200,13 +200,11 @@ pub enum ReadError {
         found_chain: bool,
     },
     /// The requested topic exists but its schema is not one umbmark reads for the role.
-    #[error(
-        "{path}: topic {topic} has schema {schema:?}, which umbmark cannot read as {role} (expected {expected})"
-    )]
+    #[error("{path}: {schema} cannot be read as the {role} channel; umbmark reads {expected}")]
     UnsupportedSchema {
         path: PathBuf,
         topic: String,
-        /// Its schema name and message encoding.
+        /// The channel, as `topic (schema, message encoding)`.
         schema: String,
         /// `wheel-encoder` or `ground-truth`.
         role: Role,

@@ -468,6 +468,17 @@ impl Candidates {
                 ),
             });
         }
+        // On the topic, but of a schema that cannot serve the role at all.
+        let prefix = format!("{topic} (");
+        if let Some(label) = self.all.iter().find(|l| l.starts_with(&prefix)) {
+            return Err(ReadError::UnsupportedSchema {
+                path: self.path.clone(),
+                topic: topic.to_string(),
+                schema: label.clone(),
+                role,
+                expected: accepted(role).to_string(),
+            });
+        }
         Err(ReadError::NoChannel {
             path: self.path.clone(),
             role,
@@ -758,7 +769,11 @@ fn truth_candidate(
             );
             return Some(c);
         }
-        let origin = Origin::of([channel.topic.as_str(), frame.as_str()]);
+        let origin = if is_filter(&channel.topic) {
+            Origin::Localisation // a state estimator's output fuses the odometry
+        } else {
+            Origin::of([channel.topic.as_str(), frame.as_str()])
+        };
         c.what = format!("{origin}; frame {frame}");
         origin
     };

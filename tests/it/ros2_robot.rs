@@ -485,3 +485,25 @@ fn a_tf_ground_truth_without_the_chain_says_which_links_there_are() {
     );
     assert!(!stderr.contains("no cw lap"), "{stderr}");
 }
+
+#[test]
+fn a_topic_named_for_a_role_it_cannot_play_is_refused_with_what_would_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = umbmark(&[
+        "calibrate",
+        bag("full").to_str().unwrap(),
+        "--robot",
+        controller_toml().to_str().unwrap(),
+        "--encoders",
+        "/mocap/pose",
+        "--report-only",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    common::assert_exit(&output, 1);
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("/mocap/pose (geometry_msgs/msg/PoseStamped, cdr) cannot be read as the wheel-encoder channel; umbmark reads umbmark.WheelEncoders (protobuf), sensor_msgs/msg/JointState"),
+        "{stderr}"
+    );
+}
