@@ -37,6 +37,26 @@ fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "# UMBmark calibration: {name}\n")?;
     for input in &report.input {
         writeln!(out, "- input: `{}`", input.display())?;
+        for source in report.sources.iter().filter(|s| &s.input == input) {
+            writeln!(
+                out,
+                "  - wheels `{}` ({}{}); ground truth `{}` ({}{})",
+                source.wheels_topic,
+                source.wheels_source.as_deref().unwrap_or("nothing read"),
+                if source.wheels_exact {
+                    ""
+                } else {
+                    ", rebuilt: less exact"
+                },
+                source.ground_truth_topic,
+                source.ground_truth_kind,
+                match (&source.ground_truth_frame, source.tf_chain.is_empty()) {
+                    (_, false) => format!(", chain {}", source.tf_chain.join(", ")),
+                    (Some(frame), true) => format!(", frame {frame}"),
+                    (None, true) => String::new(),
+                }
+            )?;
+        }
     }
     writeln!(
         out,
