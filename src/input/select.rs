@@ -324,7 +324,14 @@ impl Candidates {
         let listed = |c: &&ChannelSummary| c.topic != TF_STATIC_TOPIC;
         let mut pose_topics = BTreeSet::new();
         let mut tf_topics = BTreeSet::new();
-        for c in summary.channels.iter().filter(listed) {
+        // Channels without messages are not looked for: that would read the
+        // whole recording.
+        for c in summary
+            .channels
+            .iter()
+            .filter(listed)
+            .filter(|c| c.message_count > 0)
+        {
             match c.kind() {
                 Some(k) if k.is_pose() => {
                     pose_topics.insert(c.topic.clone());
