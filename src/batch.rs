@@ -82,6 +82,9 @@ pub struct RunRow {
     pub e_max_syst_after_m: Option<f64>,
     /// `E_max,syst` after correction by leave-one-out, m.
     pub e_max_syst_after_loo_m: Option<f64>,
+    /// Mean distance from the start of the held-out laps' returns after
+    /// the correction fitted without each, m.
+    pub held_out_after_m: Option<f64>,
     /// `E_d`.
     pub e_d: Option<f64>,
     /// `E_b`.
@@ -255,6 +258,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             e_max_syst_m: None,
             e_max_syst_after_m: None,
             e_max_syst_after_loo_m: None,
+            held_out_after_m: None,
             e_d: None,
             e_b: None,
             exact_e_s: None,
@@ -307,6 +311,7 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             e_max_syst_m: Some(calibration.figures.e_max_syst_m),
             e_max_syst_after_m: Some(calibration.after.figures.e_max_syst_m),
             e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
+            held_out_after_m: calibration.after.held_out.map(|h| h.after_m),
             e_d: Some(calibration.figures.e_d),
             e_b: Some(calibration.figures.e_b),
             exact_e_s: calibration.exact.as_ref().ok().map(|e| e.fit.errors.e_s),

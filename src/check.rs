@@ -250,7 +250,7 @@ fn noise(value: Option<f64>) -> Result<f64, String> {
 }
 
 /// Every threshold, in the order verdicts, flags and the README list them.
-pub const THRESHOLDS: [Threshold; 10] = [
+pub const THRESHOLDS: [Threshold; 11] = [
     Threshold {
         key: "max_e_max_syst_m",
         unit: "M",
@@ -284,6 +284,21 @@ pub const THRESHOLDS: [Threshold; 10] = [
         read: |row| {
             row.e_max_syst_after_loo_m.map_or_else(
                 || missing("leave-one-out figure (fewer than 2 laps a direction)"),
+                Ok,
+            )
+        },
+        counted: None,
+    },
+    Threshold {
+        key: "max_held_out_after_m",
+        unit: "M",
+        what: "mean distance of the held-out laps' returns from their start after correction (m)",
+        fails_when: "the held-out laps end farther than limit from their start, on average, with the correction fitted without each (m)",
+        bound: Bound::AtMost,
+        range: Range::NonNegative,
+        read: |row| {
+            row.held_out_after_m.map_or_else(
+                || missing("held-out figure (fewer than 2 laps a direction)"),
                 Ok,
             )
         },
@@ -510,6 +525,7 @@ mod tests {
             e_max_syst_m: Some(0.3),
             e_max_syst_after_m: Some(0.02),
             e_max_syst_after_loo_m: Some(0.03),
+            held_out_after_m: Some(0.004),
             e_d: Some(1.001),
             e_b: Some(0.99),
             exact_e_s: Some(0.997),

@@ -102,6 +102,78 @@ pub fn leave_one_out_params(
     Some(params)
 }
 
+/// How far from its start a lap returns when the correction was fitted
+/// without it: what a user wants to know of a new lap. E_max,syst out of
+/// sample cannot show it: for an estimator built on means, the centre of
+/// gravity of the leave-one-out returns is the in-sample one to first order.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HeldOut {
+    /// Mean distance from the start of the laps' returns with the nominal
+    /// parameters, m.
+    pub before_m: f64,
+    /// Mean distance from the start of each lap's return with the
+    /// correction fitted on the other laps, m.
+    pub after_m: f64,
+    /// The random floor no correction removes: the mean distance of the
+    /// corrected returns from their direction's centre of gravity (times
+    /// `sqrt(n / (n - 1))` for the centre fitted on them), m.
+    pub random_floor_m: f64,
+    /// Laps held out in turn.
+    pub laps: usize,
+}
+
+impl HeldOut {
+    /// From the bump-free laps' `(direction, nominal, held out, in-sample
+    /// corrected)` return errors; `None` without any.
+    fn of(
+        laps: &[(
+            crate::calibrate::umbmark::Direction,
+            ReturnError,
+            ReturnError,
+            ReturnError,
+        )],
+    ) -> Option<Self> {
+        if laps.is_empty() {
+            return None;
+        }
+        let n = laps.len() as f64;
+        let distance = |e: &ReturnError| e.x_m.hypot(e.y_m);
+        let mean = |f: &dyn Fn(&(_, ReturnError, ReturnError, ReturnError)) -> f64| {
+            laps.iter().map(f).sum::<f64>() / n
+        };
+        let corrected = PerDirection::split(laps.iter(), |l| l.0)
+            .map(|set| set.iter().map(|l| l.3).collect::<Vec<_>>());
+        let mut floor = 0.0;
+        let mut counted = 0;
+        for (_, errors) in corrected.iter() {
+            let k = errors.len();
+            if k < 2 {
+                continue;
+            }
+            let (cx, cy) = (
+                errors.iter().map(|e| e.x_m).sum::<f64>() / k as f64,
+                errors.iter().map(|e| e.y_m).sum::<f64>() / k as f64,
+            );
+            let scale = (k as f64 / (k - 1) as f64).sqrt();
+            floor += errors
+                .iter()
+                .map(|e| (e.x_m - cx).hypot(e.y_m - cy) * scale)
+                .sum::<f64>();
+            counted += k;
+        }
+        Some(Self {
+            before_m: mean(&|l| distance(&l.1)),
+            after_m: mean(&|l| distance(&l.2)),
+            random_floor_m: if counted > 0 {
+                floor / counted as f64
+            } else {
+                f64::NAN
+            },
+            laps: laps.len(),
+        })
+    }
+}
+
 /// The laps dead-reckoned with the correction: in sample, out of sample,
 /// and against their own scatter.
 #[derive(Debug, Clone)]
@@ -109,8 +181,11 @@ pub struct AfterFigures {
     /// UMBmark figures of the bump-free laps with the correction.
     pub figures: Figures,
     /// The same with each lap corrected by the fit without it; `None` with
-    /// fewer than two laps in a direction.
+    /// fewer than two laps in a direction. Its E_max,syst is the in-sample
+    /// one to first order (the centres of gravity of means); see `held_out`.
     pub leave_one_out: Option<Figures>,
+    /// The held-out laps' distances from their start, before and after.
+    pub held_out: Option<HeldOut>,
     /// Scatter of the corrected return positions.
     pub scatter: PerDirection<Option<Scatter>>,
     /// Whether E_max,syst after correction is above 3 SEM: the systematic
@@ -142,7 +217,7 @@ impl AfterFigures {
         let corrected = systematic(after.iter().map(|a| Some(a.error)).collect());
         let figures = Figures::of(&corrected, side_m, correction.wheelbase_m);
         let any_loo = leave_one_out.iter().any(Option::is_some);
-        let leave_one_out = any_loo.then(|| {
+        let loo_figures = any_loo.then(|| {
             let loo = systematic(leave_one_out.to_vec());
             Figures::of(&loo, side_m, robot.wheelbase_m)
         });
@@ -151,9 +226,17 @@ impl AfterFigures {
             (Some(cw), Some(ccw)) => Some(figures.e_max_syst_m > 3.0 * cw.sem_m.max(ccw.sem_m)),
             _ => None,
         };
+        let held: Vec<_> = laps
+            .iter()
+            .zip(after)
+            .zip(leave_one_out)
+            .filter(|((l, _), _)| !l.bumps)
+            .filter_map(|((l, a), loo)| Some((l.window.direction, l.error, (*loo)?, a.error)))
+            .collect();
         Self {
             figures,
-            leave_one_out,
+            leave_one_out: loo_figures,
+            held_out: HeldOut::of(&held),
             scatter,
             another_round,
         }
@@ -216,6 +299,8 @@ pub struct ExactCalibration {
     /// UMBmark figures of each lap dead-reckoned with the fit made without
     /// it (leave-one-out).
     pub figures_loo: Figures,
+    /// The held-out laps' distances from their start, before and after.
+    pub held_out: Option<HeldOut>,
 }
 
 /// Fits the exact calibration to the bump-free laps' `tracks` (one per lap,
@@ -256,18 +341,24 @@ pub fn exact_calibration<'a>(
             .map(|set| set.into_iter().map(|(_, e)| e).collect());
         Figures::of(&split, side_m, correction.wheelbase_m)
     };
-    let after = used
+    let after: Vec<_> = used
         .par_iter()
         .zip(&tracks)
         .map(|(lap, track)| error_with(lap, track, &fit.errors))
         .collect();
-    let loo = used
+    let loo: Vec<_> = used
         .par_iter()
         .zip(&tracks)
         .zip(&fit.leave_one_out)
         .map(|((lap, track), errors)| error_with(lap, track, errors))
         .collect();
+    let held: Vec<_> = after
+        .iter()
+        .zip(&loo)
+        .map(|((lap, after), (_, loo))| (lap.window.direction, lap.error, *loo, *after))
+        .collect();
     Ok(ExactCalibration {
+        held_out: HeldOut::of(&held),
         figures_after: figures_of(after),
         figures_loo: figures_of(loo),
         fit,
@@ -281,4 +372,37 @@ pub fn nonsystematic(laps: &[MeasuredLap], figures: &Figures) -> Option<Nonsyste
     let bumps = nominal_errors(laps, true);
     (!bumps.cw.is_empty() || !bumps.ccw.is_empty())
         .then(|| Nonsystematic::compute(&bumps.cw, &bumps.ccw, figures))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::umbmark::Direction::{Ccw, Cw};
+
+    fn e(x_m: f64, y_m: f64) -> ReturnError {
+        ReturnError {
+            x_m,
+            y_m,
+            theta_rad: 0.0,
+        }
+    }
+
+    #[test]
+    fn held_out_distances_are_means_and_the_floor_the_scatter_about_each_centre() {
+        // (direction, nominal, held out, in-sample corrected)
+        let laps = [
+            (Cw, e(3.0, 4.0), e(0.0, 1.0), e(0.0, 1.0)),
+            (Cw, e(6.0, 8.0), e(0.0, -2.0), e(0.0, -1.0)),
+            (Ccw, e(0.0, 2.0), e(1.0, 0.0), e(2.0, 5.0)),
+            (Ccw, e(0.0, 4.0), e(-3.0, 0.0), e(4.0, 5.0)),
+        ];
+        let held = HeldOut::of(&laps).unwrap();
+        assert_eq!(held.laps, 4);
+        assert!((held.before_m - (5.0 + 10.0 + 2.0 + 4.0) / 4.0).abs() < 1e-12);
+        assert!((held.after_m - (1.0 + 2.0 + 1.0 + 3.0) / 4.0).abs() < 1e-12);
+        // Each corrected return is 1 from its direction's centre; two laps a
+        // direction scale it by sqrt(2).
+        assert!((held.random_floor_m - 2.0_f64.sqrt()).abs() < 1e-12);
+        assert!(HeldOut::of(&[]).is_none());
+    }
 }

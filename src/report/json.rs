@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use crate::{
     calibrate::exact::{ExactError, WheelErrors},
+    calibrate::figures::HeldOut,
     calibrate::umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
         Scatter,
@@ -236,6 +237,10 @@ pub struct ExactReport {
     pub e_max_syst_after_m: Option<f64>,
     /// E_max,syst of each lap dead-reckoned with the fit made without it, m.
     pub e_max_syst_after_loo_m: Option<f64>,
+    /// The held-out laps' distances from their start with the fit made
+    /// without each, before, and the random floor.
+    #[serde(default)]
+    pub held_out: Option<HeldOut>,
     /// Root-mean-square position residual along the laps, m.
     pub rms_residual_m: Option<f64>,
     /// Ground-truth samples used.
@@ -254,6 +259,7 @@ impl ExactReport {
                 correction: Some(e.correction),
                 e_max_syst_after_m: Some(e.figures_after.e_max_syst_m),
                 e_max_syst_after_loo_m: Some(e.figures_loo.e_max_syst_m),
+                held_out: e.held_out,
                 rms_residual_m: Some(e.fit.rms_residual_m),
                 points: Some(e.fit.points),
                 condition: Some(e.fit.condition),
@@ -265,6 +271,7 @@ impl ExactReport {
                 correction: None,
                 e_max_syst_after_m: None,
                 e_max_syst_after_loo_m: None,
+                held_out: None,
                 rms_residual_m: None,
                 points: None,
                 condition: None,
@@ -329,8 +336,15 @@ pub struct AfterReport {
 /// Figures that do not flatter the correction.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HonestReport {
+    /// How far from its start each lap returns with the correction fitted
+    /// without it (mean distance, m), before, and the random floor; null
+    /// with fewer than 2 laps a direction (absent in older reports).
+    #[serde(default)]
+    pub held_out: Option<HeldOut>,
     /// E_max,syst after correction by leave-one-out (each lap corrected with
-    /// parameters fitted without it), m; null with fewer than 2 laps a direction.
+    /// parameters fitted without it), m; null with fewer than 2 laps a
+    /// direction. For UMBmark, built on means, this is the in-sample figure
+    /// to first order: it cannot show over-fitting (`held_out` can).
     pub e_max_syst_after_loo_m: Option<f64>,
     /// Scatter of the corrected cw return positions (standard error of the mean).
     pub cw: Option<Scatter>,
@@ -436,6 +450,7 @@ impl Report {
                 ccw: calibration.after.figures.ccw,
             },
             honest: HonestReport {
+                held_out: calibration.after.held_out,
                 e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
                 cw: calibration.after.scatter.cw,
                 ccw: calibration.after.scatter.ccw,

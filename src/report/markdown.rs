@@ -88,10 +88,19 @@ fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
         mm(u.e_max_syst_m),
         mm(report.after_correction.e_max_syst_m)
     )?;
+    if let Some(held) = report.honest.held_out {
+        writeln!(
+            out,
+            "| a held-out lap's return from its start, mean (mm; each lap corrected without itself; random floor {}) | {} | {} |",
+            mm(held.random_floor_m),
+            mm(held.before_m),
+            mm(held.after_m)
+        )?;
+    }
     if let Some(loo) = report.honest.e_max_syst_after_loo_m {
         writeln!(
             out,
-            "| E_max,syst, each lap corrected without itself (mm) | | {} |",
+            "| E_max,syst, each lap corrected without itself (mm; the in-sample figure to first order) | | {} |",
             mm(loo)
         )?;
     }
@@ -211,6 +220,15 @@ fn exact(report: &Report, out: &mut impl Write) -> io::Result<()> {
                 "| E_max,syst after (mm) | {} | {} | |",
                 mm(report.after_correction.e_max_syst_m),
                 x.e_max_syst_after_m.map_or_else(String::new, mm)
+            )?;
+            writeln!(
+                out,
+                "| a held-out lap's return from its start, mean (mm) | {} | {} | |",
+                report
+                    .honest
+                    .held_out
+                    .map_or_else(String::new, |h| mm(h.after_m)),
+                x.held_out.map_or_else(String::new, |h| mm(h.after_m))
             )?;
             writeln!(
                 out,

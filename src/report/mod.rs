@@ -55,6 +55,15 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         f.e_max_syst_m * 1e3,
         calibration.after.figures.e_max_syst_m * 1e3
     )?;
+    if let Some(held) = calibration.after.held_out {
+        writeln!(
+            out,
+            "  a held-out lap returns {:.1} mm from its start -> {:.1} mm with the correction fitted without it (random floor {:.1} mm)",
+            held.before_m * 1e3,
+            held.after_m * 1e3,
+            held.random_floor_m * 1e3
+        )?;
+    }
     writeln!(
         out,
         "  alpha {:.4} deg, beta {:.4} deg; E_d {:.6}, E_b {:.6}; error type {}",

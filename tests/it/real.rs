@@ -84,3 +84,40 @@ fn the_plain_set_gives_the_original_authors_e_d() {
     assert_abs_diff_eq!(f.e_d, 0.998895, epsilon = 5e-7);
     assert_abs_diff_eq!(f.e_b, 1.007290, epsilon = 5e-5);
 }
+
+#[test]
+fn held_out_laps_show_what_the_leave_one_out_e_max_syst_cannot() {
+    for set in ["230620202042", "231220200029"] {
+        let inputs: Vec<Input> = runs(set)
+            .into_iter()
+            .map(|path| Input { path, bumps: false })
+            .collect();
+        let calibration = calibrate::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
+        let after = calibration.after.figures.e_max_syst_m;
+        let loo = calibration.after.leave_one_out.unwrap().e_max_syst_m;
+        // Built on means, the leave-one-out centres of gravity are the
+        // in-sample ones to first order.
+        assert!(
+            (loo - after).abs() < 0.001 * after,
+            "{set}: {loo} against {after}"
+        );
+        // A held-out lap ends farther from its start than the laps the
+        // correction was fitted on, and no nearer than the random floor.
+        let held = calibration.after.held_out.unwrap();
+        let in_sample = calibration
+            .laps
+            .iter()
+            .map(|l| l.after.error.x_m.hypot(l.after.error.y_m))
+            .sum::<f64>()
+            / calibration.laps.len() as f64;
+        assert_eq!(held.laps, 6);
+        assert!(
+            held.after_m > in_sample * 1.05,
+            "{set}: {held:?}, in sample {in_sample}"
+        );
+        assert!(
+            held.after_m > held.random_floor_m && held.after_m < held.before_m,
+            "{set}: {held:?}"
+        );
+    }
+}
