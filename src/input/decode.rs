@@ -20,30 +20,15 @@ use super::{
     select::{ChannelKind, SelectedChannel, Selection},
     summary::RecordingSummary,
     tf::{TfLink, TfPoses},
+    wheels::{ControllerRecovery, ControllerWheels, VelocityIntegrator, WheelSource},
 };
-use crate::{
-    math::{heading_rad, wrap_angle_rad},
-    samples::{EncoderSample, PoseSample, Sample},
-};
+use crate::samples::{EncoderSample, PoseSample, Sample};
 
 /// Counts per wheel revolution at which `JointState` positions (rad) are
 /// read: fine enough (3.7e-7 rad) that the rounding is far below any
 /// encoder's resolution, and, since positions are cumulative, it does not
 /// accumulate.
 pub const JOINT_TICKS_PER_REV: f64 = 16_777_216.0;
-
-/// The wheel radii and separation a `diff_drive_controller` ran with (its
-/// nominal parameters times its multipliers): what recovers each wheel's
-/// travel from the controller's odometry.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControllerWheels {
-    /// `wheel_separation * wheel_separation_multiplier`, m.
-    pub separation_m: f64,
-    /// `wheel_radius * left_wheel_radius_multiplier`, m.
-    pub left_radius_m: f64,
-    /// `wheel_radius * right_wheel_radius_multiplier`, m.
-    pub right_radius_m: f64,
-}
 
 /// What decoding needs besides the messages.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,42 +63,6 @@ impl Default for DecodeOptions {
 
 /// The odometry frame of REP 105.
 pub const ODOM_FRAME: &str = "odom";
-
-/// What the wheel travel was read from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WheelSource {
-    /// Encoder counts (`umbmark.WheelEncoders`).
-    EncoderCounts,
-    /// `JointState` positions: the wheel angles.
-    JointPositions,
-    /// `JointState` velocities integrated between stamps (positions empty).
-    JointVelocities,
-    /// The wheel controller's `nav_msgs/Odometry`, each wheel's travel
-    /// recovered from consecutive poses.
-    ControllerOdometry,
-}
-
-impl WheelSource {
-    /// Whether the travel is exactly what the encoders gave (up to the
-    /// messages' rounding), rather than rebuilt from rates or poses.
-    pub fn is_exact(self) -> bool {
-        matches!(self, Self::EncoderCounts | Self::JointPositions)
-    }
-}
-
-impl std::fmt::Display for WheelSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::EncoderCounts => "encoder counts",
-            Self::JointPositions => "joint positions",
-            Self::JointVelocities => "joint velocities, integrated between stamps",
-            Self::ControllerOdometry => {
-                "the wheel controller's odometry, wheel travel recovered from its poses"
-            }
-        })
-    }
-}
 
 /// Counts of what a sample pass read and could not use.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -156,19 +105,7 @@ enum Issue {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum JointMode {
     Positions,
-    /// Integrating: the previous stamp and velocities, the angles so far.
-    Velocities {
-        last: Option<(i64, [f64; 2])>,
-        angles: [f64; 2],
-    },
-}
-
-/// The wheel angles rebuilt from a controller's odometry so far.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct ControllerState {
-    /// Previous stamp and pose (x, y, heading).
-    last: (i64, [f64; 3]),
-    angles: [f64; 2],
+    Velocities(VelocityIntegrator),
 }
 
 /// Decodes messages of the selected channels, keeping what it needs across
@@ -180,7 +117,7 @@ pub struct SampleDecoder {
     options: DecodeOptions,
     joints: Option<(String, String)>,
     joint_mode: Option<JointMode>,
-    controller: Option<ControllerState>,
+    controller: Option<ControllerRecovery>,
     tf: TfPoses,
     /// The ground truth's frame was checked against the odometry frame.
     frame_checked: bool,
@@ -203,19 +140,6 @@ fn encoder_at(time_ns: i64, [left, right]: [f64; 2]) -> Sample {
         left_ticks: angle_ticks(left),
         right_ticks: angle_ticks(right),
     })
-}
-
-/// The distance travelled along an arc of heading change `turn_rad` whose
-/// chord, projected on the mean heading, is `chord_m`: what
-/// `diff_drive_controller` integrated (exactly on an arc; as a chord below
-/// 1e-6 rad, where the two differ by less than 1e-13).
-fn arc_length(chord_m: f64, turn_rad: f64) -> f64 {
-    let half = 0.5 * turn_rad;
-    if half.abs() < 1e-4 {
-        chord_m * (1.0 + half * half / 6.0)
-    } else {
-        chord_m * half / half.sin()
-    }
 }
 
 impl SampleDecoder {
@@ -241,7 +165,7 @@ impl SampleDecoder {
             ChannelKind::ControllerOdometry => Some(WheelSource::ControllerOdometry),
             ChannelKind::JointState => self.joint_mode.map(|mode| match mode {
                 JointMode::Positions => WheelSource::JointPositions,
-                JointMode::Velocities { .. } => WheelSource::JointVelocities,
+                JointMode::Velocities(_) => WheelSource::JointVelocities,
             }),
             _ => None,
         }
@@ -295,15 +219,12 @@ impl SampleDecoder {
         let n = message.name.len();
         let has_positions = message.position.len() == n;
         let has_velocities = message.velocity.len() == n;
-        let mode = *self
+        let mode = self
             .joint_mode
             .get_or_insert(if has_positions || !has_velocities {
                 JointMode::Positions
             } else {
-                JointMode::Velocities {
-                    last: None,
-                    angles: [0.0; 2],
-                }
+                JointMode::Velocities(VelocityIntegrator::default())
             });
         let time_ns = stamp_or(&message.header.stamp, log_time_ns);
         Ok(match mode {
@@ -317,41 +238,15 @@ impl SampleDecoder {
                     )))
                 }
             }
-            JointMode::Velocities { last, angles } if has_velocities => {
-                let velocities = [message.velocity[l], message.velocity[r]];
-                if !velocities.iter().all(|v| v.is_finite()) {
-                    return Ok(Err(Issue::Undecodable(MessageError::JointVelocities(
-                        velocities[0],
-                        velocities[1],
-                    ))));
-                }
-                let angles = match last {
-                    None => angles,
-                    Some((previous_ns, _)) if time_ns <= previous_ns => {
-                        return Ok(Err(Issue::Undecodable(MessageError::NotAfterPrevious {
-                            stamp_ns: time_ns,
-                            previous_ns,
-                        })));
-                    }
-                    Some((previous_ns, before)) => {
-                        let dt = (time_ns - previous_ns) as f64 * 1e-9;
-                        [0, 1].map(|w| angles[w] + 0.5 * (before[w] + velocities[w]) * dt)
-                    }
-                };
-                self.joint_mode = Some(JointMode::Velocities {
-                    last: Some((time_ns, velocities)),
-                    angles,
-                });
-                Ok(Some(encoder_at(time_ns, angles)))
-            }
+            JointMode::Velocities(integrator) if has_velocities => integrator
+                .push(time_ns, [message.velocity[l], message.velocity[r]])
+                .map(|angles| Some(encoder_at(time_ns, angles)))
+                .map_err(Issue::Undecodable),
             _ => Err(Issue::SkippedJointState),
         })
     }
 
-    /// Each wheel's travel between two poses of a wheel controller's
-    /// odometry, as the controller integrated it: a path of constant
-    /// curvature from the wheels' travel, `(right - left) / separation` the
-    /// turn.
+    /// The wheels from a wheel controller's odometry (see [`ControllerRecovery`]).
     fn controller_odometry(
         &mut self,
         message: &Odometry,
@@ -364,39 +259,12 @@ impl SampleDecoder {
         };
         let pose = ros2::planar(&message.pose.pose.position, &message.pose.pose.orientation)
             .map_err(|e| Issue::Undecodable(e.into()))?;
-        let now = [pose.translation.x, pose.translation.y, heading_rad(&pose)];
         let time_ns = stamp_or(&message.header.stamp, log_time_ns);
-        let angles = match self.controller {
-            None => [0.0; 2],
-            Some(ControllerState {
-                last: (previous_ns, _),
-                ..
-            }) if time_ns <= previous_ns => {
-                return Err(Issue::Undecodable(MessageError::NotAfterPrevious {
-                    stamp_ns: time_ns,
-                    previous_ns,
-                }));
-            }
-            Some(ControllerState {
-                last: (_, before),
-                angles,
-            }) => {
-                let turn = wrap_angle_rad(now[2] - before[2]);
-                let mean = before[2] + 0.5 * turn;
-                let chord = (now[0] - before[0]) * mean.cos() + (now[1] - before[1]) * mean.sin();
-                let travel = arc_length(chord, turn);
-                let half_turn = 0.5 * turn * wheels.separation_m;
-                [
-                    angles[0] + (travel - half_turn) / wheels.left_radius_m,
-                    angles[1] + (travel + half_turn) / wheels.right_radius_m,
-                ]
-            }
-        };
-        self.controller = Some(ControllerState {
-            last: (time_ns, now),
-            angles,
-        });
-        Ok(Some(encoder_at(time_ns, angles)))
+        self.controller
+            .get_or_insert_with(|| ControllerRecovery::new(wheels))
+            .push(time_ns, &pose)
+            .map(|angles| Some(encoder_at(time_ns, angles)))
+            .map_err(Issue::Undecodable)
     }
 
     /// Refuses a ground truth given in the odometry frame: it is the wheel

@@ -13,27 +13,30 @@ pub mod clean;
 mod decode;
 mod peek;
 mod protobuf;
+mod rank;
 pub mod ros2;
 mod scan;
 mod select;
 mod summary;
 pub mod tf;
+mod wheels;
 
 use std::{fmt, path::PathBuf};
 
 pub use decode::{
-    ControllerWheels, DecodeOptions, JOINT_TICKS_PER_REV, ODOM_FRAME, SampleDecoder, SampleStats,
-    WheelSource, read_samples,
+    DecodeOptions, JOINT_TICKS_PER_REV, ODOM_FRAME, SampleDecoder, SampleStats, read_samples,
 };
+pub use rank::{Candidate, Origin};
 pub use scan::Cut;
 pub use select::{
-    Candidate, Candidates, ChannelKind, DEFAULT_TF_CHILD_FRAME, Origin, SelectOptions,
-    SelectedChannel, Selection, TfFrames, accepted, select_channels,
+    Candidates, ChannelKind, DEFAULT_TF_CHILD_FRAME, SelectOptions, SelectedChannel, Selection,
+    TfFrames, accepted, select_channels,
 };
 pub use summary::{
     AttachmentSummary, ChannelSummary, Damage, ROSBAG2_METADATA, RecordingSummary, find_recordings,
     for_each_record, quick_summary, recording_files, recording_stem, summarize,
 };
+pub use wheels::{ControllerWheels, WheelSource};
 
 /// Schema name of the wheel-encoder messages of umbmark's input contract.
 pub const WHEEL_ENCODERS_SCHEMA: &str = "umbmark.WheelEncoders";
