@@ -448,6 +448,20 @@ pub fn read_samples(
     options: &DecodeOptions,
     mut on_sample: impl FnMut(Sample),
 ) -> Result<SampleStats> {
+    read_samples_until(recording, selection, options, |sample| {
+        on_sample(sample);
+        true
+    })
+}
+
+/// [`read_samples`], until `on_sample` returns `false`: the rest of the
+/// recording is not read (its stats count what was read).
+pub fn read_samples_until(
+    recording: &RecordingSummary,
+    selection: &Selection,
+    options: &DecodeOptions,
+    mut on_sample: impl FnMut(Sample) -> bool,
+) -> Result<SampleStats> {
     let mut decoder = SampleDecoder::new(&recording.path, options.clone());
     let mut stats = SampleStats::default();
     let wanted: Vec<(&SelectedChannel, bool)> = [
@@ -458,16 +472,23 @@ pub fn read_samples(
     .chain(selection.static_transforms.iter().map(|c| (c, true)))
     .collect();
     let mut samples = Vec::new();
-    let mut count = |stats: &mut SampleStats, samples: &mut Vec<Sample>| {
+    let mut stopped = false;
+    let mut count = |stats: &mut SampleStats, samples: &mut Vec<Sample>| -> bool {
         for sample in samples.drain(..) {
             match sample {
                 Sample::Encoder(_) => stats.encoder_messages += 1,
                 Sample::Pose(_) => stats.pose_messages += 1,
             }
-            on_sample(sample);
+            if !on_sample(sample) {
+                return false;
+            }
         }
+        true
     };
     for (index, file) in recording.files.iter().enumerate() {
+        if stopped {
+            break;
+        }
         // Chunks whose index lists none of the wanted topics are not opened.
         let empty = std::collections::BTreeMap::new();
         let chunk_topics = recording.chunk_topics.get(index).unwrap_or(&empty);
@@ -514,7 +535,10 @@ pub fn read_samples(
                             }
                         }
                     }
-                    count(&mut stats, &mut samples);
+                    if !count(&mut stats, &mut samples) {
+                        stopped = true;
+                        return Ok(Flow::Stop);
+                    }
                 }
                 _ => {}
             }
@@ -524,8 +548,10 @@ pub fn read_samples(
         stats.cut = stats.cut.take().or(end.cut);
         stats.corrupt_chunks.extend(end.corrupt_chunks);
     }
-    samples.extend(decoder.finish());
-    count(&mut stats, &mut samples);
+    if !stopped {
+        samples.extend(decoder.finish());
+        count(&mut stats, &mut samples);
+    }
     stats.ground_truth_frame = decoder.ground_truth_frame.clone();
     stats.unresolved_transforms = decoder.unresolved_transforms();
     stats.wheel_source = decoder.wheel_source(selection.encoders.kind);

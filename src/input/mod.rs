@@ -25,6 +25,7 @@ use std::{fmt, path::PathBuf};
 
 pub use decode::{
     DecodeOptions, JOINT_TICKS_PER_REV, ODOM_FRAME, SampleDecoder, SampleStats, read_samples,
+    read_samples_until,
 };
 pub use rank::{Candidate, Origin};
 pub use scan::Cut;

@@ -519,17 +519,19 @@ pub fn write_corrected(
     })
 }
 
-/// The first ground-truth pose of a recording and its frame.
+/// The first ground-truth pose of a recording and its frame: reading stops
+/// there.
 fn first_pose(
     summary: &input::RecordingSummary,
     selection: &input::Selection,
     decode: &DecodeOptions,
 ) -> Result<(Pose2, String)> {
     let mut first = None;
-    let stats = input::read_samples(summary, selection, decode, |sample| {
-        if let (None, Sample::Pose(pose)) = (&first, sample) {
+    let stats = input::read_samples_until(summary, selection, decode, |sample| {
+        if let Sample::Pose(pose) = sample {
             first = Some(pose.pose_in_world);
         }
+        first.is_none()
     })?;
     Ok((
         first.unwrap_or_else(Pose2::identity),
