@@ -330,7 +330,7 @@ impl<'a> Problem<'a> {
         let odometry = WheelErrors::from_vector(params).odometry(self.robot);
         let mut out = Vec::with_capacity(self.residual_count());
         for lap in &self.laps {
-            lap_residuals(odometry, lap, &mut out);
+            lap_residuals(odometry, lap, 0.5 * self.robot.wheelbase_m, &mut out);
         }
         DVector::from_vec(out)
     }
@@ -408,10 +408,9 @@ fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -
 /// the wheels' share of it, so that all three are wheel travel in metres).
 /// Motions between samples carry independent noise, where positions along
 /// the lap carry every earlier error.
-fn lap_residuals(odometry: OdometryParams, lap: &LapTrack, out: &mut Vec<f64>) {
+fn lap_residuals(odometry: OdometryParams, lap: &LapTrack, half_b: f64, out: &mut Vec<f64>) {
     let points = &lap.truth_in_lap;
     let reckoned = poses_at(odometry, lap, points);
-    let half_b = 0.5 * odometry.wheelbase_m;
     for (truth, reckoned) in points.windows(2).zip(reckoned.windows(2)) {
         let true_motion = truth[0].1.inverse() * truth[1].1;
         let reckoned_motion = reckoned[0].inverse() * reckoned[1];
