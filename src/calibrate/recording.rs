@@ -388,10 +388,22 @@ fn measure_lap(
     }
     let (calculated, turn) = integrate(nominal, &window.encoders);
     let error = return_error(&absolute_in_lap, &calculated, turn);
-    let truth_path: Vec<PoseSample> = truth
+    // The path the exact fit follows: the poses measured at once where
+    // there are such (a TF chain's poses between its slow link's samples
+    // are interpolated, not measured).
+    let measured: Vec<PoseSample> = truth
         .between(window.start_time_ns, window.end_time_ns)
+        .filter(|s| s.measured_ns == [s.time_ns; 2])
         .copied()
         .collect();
+    let truth_path: Vec<PoseSample> = if measured.len() >= 2 {
+        measured
+    } else {
+        truth
+            .between(window.start_time_ns, window.end_time_ns)
+            .copied()
+            .collect()
+    };
     let data = spill.put(&window.encoders, &truth_path).map_err(|e| {
         skip(SkipReason::NotKept {
             direction,
