@@ -393,15 +393,15 @@ impl RawParams {
 }
 
 impl RobotParams {
-    /// What reading the channels of `selection` needs of these parameters:
-    /// the wheel joints, the TF frames chosen, the odometry frame, and the
-    /// wheels the controller ran with.
+    /// What reading needs of these parameters: the wheel joints, the TF
+    /// frames (those chosen for a TF ground truth, else the configured
+    /// ones), the odometry frame, and the wheels the controller ran with.
     pub fn decode_options(
         &self,
-        selection: &crate::input::Selection,
+        tf_frames: Option<&crate::input::TfFrames>,
     ) -> crate::input::DecodeOptions {
         let defaults = crate::input::DecodeOptions::default();
-        let frames = selection.tf_frames.clone();
+        let frames = tf_frames.cloned();
         let m = self.ros2.multipliers;
         let radius_m = 0.5 * self.wheel_diameter_m;
         crate::input::DecodeOptions {

@@ -173,7 +173,9 @@ fn recording_warnings(recording: &Recording) -> Vec<Warning> {
         });
     }
     if stats.unresolved_transforms > 0 {
-        let decode = recording.robot.decode_options(&recording.selection);
+        let decode = recording
+            .robot
+            .decode_options(recording.selection.tf_frames.as_ref());
         warnings.push(Warning::TransformsUnresolved {
             input: input(),
             count: stats.unresolved_transforms,

@@ -186,7 +186,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     };
     let clean_options = clean_options(&robot, options);
     let mut cleaner = EncoderCleaner::new(clean_options);
-    let decode = robot.decode_options(&selection);
+    let decode = robot.decode_options(selection.tf_frames.as_ref());
     let stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => laps.truth.push(pose),
         Sample::Encoder(encoder) => {

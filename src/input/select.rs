@@ -95,9 +95,8 @@ impl ChannelKind {
         match (self.schema_kind(), role) {
             (Self::WheelEncoders | Self::JointState, Role::WheelEncoder) => Some(self),
             (Self::Odometry, Role::WheelEncoder) => Some(Self::ControllerOdometry),
-            (Self::WheelEncoders | Self::JointState, Role::GroundTruth) => None,
-            (_, Role::WheelEncoder) => None,
-            (Self::Odometry, Role::GroundTruth) => Some(Self::Odometry),
+            (_, Role::WheelEncoder)
+            | (Self::WheelEncoders | Self::JointState, Role::GroundTruth) => None,
             (other, Role::GroundTruth) => Some(other),
         }
     }
@@ -189,9 +188,6 @@ pub struct Candidates {
     pub wheels: Vec<Candidate>,
     /// For the ground truth (ranked against the wheel source chosen).
     pub ground_truth: Vec<Candidate>,
-    /// The wheel source chosen, or why none could be.
-    #[serde(skip)]
-    wheel_choice: std::result::Result<SelectedChannel, String>,
     /// `/tf_static`, when the recording has it.
     #[serde(skip)]
     static_transforms: Option<SelectedChannel>,
@@ -240,7 +236,6 @@ impl Candidates {
         let mut candidates = Self {
             wheels: Vec::new(),
             ground_truth: Vec::new(),
-            wheel_choice: Err(String::new()),
             static_transforms: static_channel.map(|c| SelectedChannel {
                 topic: c.topic.clone(),
                 kind: ChannelKind::TfMessage,
@@ -263,25 +258,13 @@ impl Candidates {
             .filter_map(|c| wheel_candidate(c, &looked, options))
             .collect();
         sort(&mut candidates.wheels);
-        candidates.wheel_choice = candidates.choose_wheels();
-        let wheel_topic = candidates
-            .wheel_choice
-            .as_ref()
-            .ok()
-            .map(|c| c.topic.clone());
+        let wheel_topic = candidates.choose(Role::WheelEncoder).ok().map(|c| c.topic);
         candidates.ground_truth = channels
             .iter()
             .filter_map(|c| truth_candidate(c, &looked, options, wheel_topic.as_deref()))
             .collect();
         sort(&mut candidates.ground_truth);
         Ok(candidates)
-    }
-
-    fn choose_wheels(&self) -> std::result::Result<SelectedChannel, String> {
-        match self.choose(Role::WheelEncoder) {
-            Ok(channel) => Ok(channel),
-            Err(e) => Err(e.to_string()),
-        }
     }
 
     fn of_role(&self, role: Role) -> &[Candidate] {

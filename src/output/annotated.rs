@@ -298,7 +298,9 @@ pub fn write_calibrated(
         destination,
         OdometrySource {
             encoders: &input.selection.encoders,
-            decode: input.robot.decode_options(&input.selection),
+            decode: input
+                .robot
+                .decode_options(input.selection.tf_frames.as_ref()),
             frame_id,
             streams,
         },
@@ -464,15 +466,7 @@ pub fn write_corrected(
         ));
     }
     let selection = candidates.selection().ok();
-    let decode = match &selection {
-        Some(selection) => robot.decode_options(selection),
-        None => robot.decode_options(&input::Selection {
-            encoders: encoders.clone(),
-            ground_truth: encoders.clone(),
-            static_transforms: None,
-            tf_frames: None,
-        }),
-    };
+    let decode = robot.decode_options(selection.as_ref().and_then(|s| s.tf_frames.as_ref()));
     let (start, frame_id) = match &selection {
         Some(selection) => first_pose(&summary, selection, &decode)?,
         None => (Pose2::identity(), "odom".to_string()),
