@@ -32,20 +32,68 @@ use crate::{
     samples::EncoderSample,
 };
 
-/// One lap as the exact fit sees it: a few hundred ground-truth poses and
-/// the encoder samples the dead reckoning needs between them.
+/// A stretch of driving as the exact fit sees it: ground-truth poses and
+/// the encoder samples the dead reckoning needs between them. Its
+/// residuals are the motions between consecutive poses.
+#[derive(Debug, Clone)]
+pub struct Track {
+    /// Encoder samples, from the first pose's time to the last's: the two
+    /// around each ground-truth pose used, and enough between them that
+    /// dead reckoning over these alone stays within
+    /// [`ExactOptions::merge_tolerance_m`] of dead reckoning over all.
+    pub encoders: Vec<EncoderSample>,
+    /// Ground-truth poses within the encoders' time span, by time, in any
+    /// one frame (a lap's start frame, the world).
+    pub points: Vec<(i64, Pose2)>,
+}
+
+impl Track {
+    /// The track over `encoders` of the ground-truth poses `points` (by
+    /// time, within the encoders' span); `nominal` is the odometry the
+    /// merging of samples is judged with.
+    pub fn new(
+        encoders: &[EncoderSample],
+        points: Vec<(i64, Pose2)>,
+        nominal: OdometryParams,
+        merge_tolerance_m: f64,
+    ) -> Self {
+        let times: Vec<i64> = points.iter().map(|(t, _)| *t).collect();
+        Self {
+            encoders: keep_samples(encoders, &times, nominal, merge_tolerance_m),
+            points,
+        }
+    }
+
+    /// The dead-reckoned motion between consecutive points, each in the
+    /// frame of the first of its pair.
+    pub fn reckoned_motions(&self, odometry: OdometryParams) -> Vec<Pose2> {
+        poses_at(odometry, self, &self.points)
+            .windows(2)
+            .map(|w| w[0].inverse() * w[1])
+            .collect()
+    }
+
+    /// The pose at the end in the frame of the first encoder sample, and the
+    /// cumulative heading change, dead-reckoned over the kept samples with
+    /// `odometry`.
+    pub fn end(&self, odometry: OdometryParams) -> (Pose2, f64) {
+        let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
+        for sample in &self.encoders {
+            reckoner.update(sample);
+        }
+        (reckoner.pose(), reckoner.heading_rad())
+    }
+}
+
+/// One lap as the exact fit sees it: a few hundred ground-truth poses in
+/// the lap-start frame and the encoder samples between them.
 #[derive(Debug, Clone)]
 pub struct LapTrack {
     /// Its direction.
     pub direction: Direction,
-    /// Encoder samples, from the lap's start to its end: the two around each
-    /// ground-truth pose used, and enough between them that dead reckoning
-    /// over these alone stays within [`ExactOptions::merge_tolerance_m`] of
-    /// dead reckoning over all.
-    pub encoders: Vec<EncoderSample>,
-    /// Ground-truth poses in the lap-start frame within the encoders' time
-    /// span, by time, at most [`ExactOptions::max_points_per_lap`].
-    pub truth_in_lap: Vec<(i64, Pose2)>,
+    /// Its poses (at most [`ExactOptions::max_points_per_lap`], evenly
+    /// spread) and encoder samples.
+    pub track: Track,
 }
 
 impl LapTrack {
@@ -59,13 +107,17 @@ impl LapTrack {
         nominal: OdometryParams,
         options: &ExactOptions,
     ) -> Self {
-        let truth_in_lap = thin(truth_in_lap, encoders, options);
-        let times: Vec<i64> = truth_in_lap.iter().map(|(t, _)| *t).collect();
+        let points = thin(truth_in_lap, encoders, options);
         Self {
             direction,
-            encoders: keep_samples(encoders, &times, nominal, options.merge_tolerance_m),
-            truth_in_lap,
+            track: Track::new(encoders, points, nominal, options.merge_tolerance_m),
         }
+    }
+
+    /// The lap's end pose in its start frame and its cumulative heading
+    /// change, dead-reckoned over the kept samples with `odometry`.
+    pub fn end(&self, odometry: OdometryParams) -> (Pose2, f64) {
+        self.track.end(odometry)
     }
 }
 
@@ -296,55 +348,57 @@ const PLAUSIBLE_ERROR: (f64, f64) = (0.5, 2.0);
 /// truncation error of 1e-6 in a column is far below what moves the fit).
 const JACOBIAN_STEP: f64 = 1e-6;
 
-/// The least-squares problem over a set of laps.
-struct Problem<'a> {
+/// The least-squares problem over a set of tracks, each motion weighted.
+pub(crate) struct Problem<'a> {
     robot: &'a RobotParams,
-    laps: Vec<&'a LapTrack>,
+    tracks: Vec<&'a Track>,
+    /// Per motion, in the order of the tracks and their points; empty: all 1.
+    weights: &'a [f64],
     params: Vector3<f64>,
     residuals: Option<DVector<f64>>,
 }
 
 impl<'a> Problem<'a> {
-    fn new(robot: &'a RobotParams, laps: &[&'a LapTrack]) -> Self {
+    pub(crate) fn new(robot: &'a RobotParams, tracks: Vec<&'a Track>, weights: &'a [f64]) -> Self {
         Self {
             robot,
-            laps: laps.to_vec(),
+            tracks,
+            weights,
             params: WheelErrors::NONE.vector(),
             residuals: None,
         }
     }
 
     fn points(&self) -> usize {
-        self.laps.iter().map(|l| l.truth_in_lap.len()).sum()
+        self.tracks.iter().map(|t| t.points.len()).sum()
     }
 
     /// Residuals: three per motion between consecutive points.
     fn residual_count(&self) -> usize {
-        self.laps
+        self.tracks
             .iter()
-            .map(|l| 3 * l.truth_in_lap.len().saturating_sub(1))
+            .map(|t| 3 * t.points.len().saturating_sub(1))
             .sum()
     }
 
     fn evaluate(&self, params: &Vector3<f64>) -> DVector<f64> {
         let odometry = WheelErrors::from_vector(params).odometry(self.robot);
         let mut out = Vec::with_capacity(self.residual_count());
-        for lap in &self.laps {
-            lap_residuals(odometry, lap, 0.5 * self.robot.wheelbase_m, &mut out);
+        for track in &self.tracks {
+            track_residuals(odometry, track, 0.5 * self.robot.wheelbase_m, &mut out);
+        }
+        if !self.weights.is_empty() {
+            for (motion, &w) in out.chunks_mut(3).zip(self.weights) {
+                let root = w.sqrt();
+                motion.iter_mut().for_each(|r| *r *= root);
+            }
         }
         DVector::from_vec(out)
     }
-}
 
-impl LapTrack {
-    /// The lap's end pose in its start frame and its cumulative heading
-    /// change, dead-reckoned over the kept samples with `odometry`.
-    pub fn end(&self, odometry: OdometryParams) -> (Pose2, f64) {
-        let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
-        for sample in &self.encoders {
-            reckoner.update(sample);
-        }
-        (reckoner.pose(), reckoner.heading_rad())
+    /// The weighted residuals at the optimum.
+    pub(crate) fn residuals_at_optimum(&self) -> DVector<f64> {
+        self.residuals.clone().unwrap_or_default()
     }
 }
 
@@ -372,12 +426,12 @@ fn thin(
 
 /// The dead-reckoned pose at each of `points`' times, interpolated linearly
 /// between encoder samples (the heading unwrapped).
-fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -> Vec<Pose2> {
+fn poses_at(odometry: OdometryParams, track: &Track, points: &[(i64, Pose2)]) -> Vec<Pose2> {
     let mut reckoner = DeadReckoner::with_exact_arcs(odometry, Pose2::identity());
     let mut previous: Option<(i64, Vector3<f64>)> = None;
     let mut next = points.iter().peekable();
     let mut out = Vec::with_capacity(points.len());
-    for sample in &lap.encoders {
+    for sample in &track.encoders {
         reckoner.update(sample);
         let p = reckoner.position_m();
         let (t1, q1) = (
@@ -402,15 +456,20 @@ fn poses_at(odometry: OdometryParams, lap: &LapTrack, points: &[(i64, Pose2)]) -
     out
 }
 
-/// The relative-motion residuals of a lap: for each pair of consecutive
+/// The relative-motion residuals of a track: for each pair of consecutive
 /// ground-truth samples, the dead-reckoned motion between them minus the
 /// true one, in the frame of the first (x, y, and the heading times `b/2`,
 /// the wheels' share of it, so that all three are wheel travel in metres).
 /// Motions between samples carry independent noise, where positions along
-/// the lap carry every earlier error.
-fn lap_residuals(odometry: OdometryParams, lap: &LapTrack, half_b: f64, out: &mut Vec<f64>) {
-    let points = &lap.truth_in_lap;
-    let reckoned = poses_at(odometry, lap, points);
+/// a lap carry every earlier error.
+pub(crate) fn track_residuals(
+    odometry: OdometryParams,
+    track: &Track,
+    half_b: f64,
+    out: &mut Vec<f64>,
+) {
+    let points = &track.points;
+    let reckoned = poses_at(odometry, track, points);
     for (truth, reckoned) in points.windows(2).zip(reckoned.windows(2)) {
         let true_motion = truth[0].1.inverse() * truth[1].1;
         let reckoned_motion = reckoned[0].inverse() * reckoned[1];
@@ -463,20 +522,23 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
 /// Condition number of `J^T J`. The parameters are ratios near 1, so the
 /// columns are left as they are: a column that is small next to the others
 /// is an error the laps hardly show, which is what the number is to catch.
-fn condition_number(jacobian: &OMatrix<f64, Dyn, U3>) -> f64 {
+pub(crate) fn condition_number(jacobian: &OMatrix<f64, Dyn, U3>) -> f64 {
     let normal: Matrix3<f64> = jacobian.transpose() * jacobian;
     let eigen = normal.symmetric_eigenvalues();
     let (min, max) = (eigen.min(), eigen.max());
     if min <= 0.0 { f64::INFINITY } else { max / min }
 }
 
-/// Minimises from `start`; the errors and the problem at the optimum.
-fn solve<'a>(
+/// Minimises from `start` over `tracks`, each motion weighted by
+/// `weights` (empty: all 1); the errors and the problem at the optimum.
+pub(crate) fn solve<'a>(
     robot: &'a RobotParams,
-    laps: &[&'a LapTrack],
+    tracks: Vec<&'a Track>,
+    weights: &'a [f64],
     start: WheelErrors,
 ) -> Result<(WheelErrors, Problem<'a>), ExactError> {
-    let mut problem = Problem::new(robot, laps);
+    let count = tracks.len();
+    let mut problem = Problem::new(robot, tracks, weights);
     problem.set_params(&start.vector());
     // Parameters to 1e-10 relative are far beyond what any recording
     // tells; the crate's default (30 machine epsilons) only adds iterations.
@@ -485,8 +547,7 @@ fn solve<'a>(
         .with_ftol(1e-12)
         .minimize(problem);
     log::trace!(
-        "exact fit over {} laps: {} evaluations, {:?}",
-        laps.len(),
+        "exact fit over {count} tracks: {} evaluations, {:?}",
         report.number_of_evaluations,
         report.termination
     );
@@ -496,6 +557,32 @@ fn solve<'a>(
         });
     }
     Ok((WheelErrors::from_vector(&problem.params), problem))
+}
+
+/// Whether each error is within what a working robot can have.
+pub(crate) fn plausible(errors: &WheelErrors) -> bool {
+    [errors.e_d, errors.e_b, errors.e_s]
+        .iter()
+        .all(|e| (PLAUSIBLE_ERROR.0..=PLAUSIBLE_ERROR.1).contains(e))
+}
+
+/// The jackknife standard errors of the fits each made without one group.
+pub(crate) fn jackknife(group_fits: &[WheelErrors]) -> WheelErrors {
+    let g = group_fits.len() as f64;
+    let spread = |f: fn(&WheelErrors) -> f64| {
+        let mean = group_fits.iter().map(f).sum::<f64>() / g;
+        ((g - 1.0) / g
+            * group_fits
+                .iter()
+                .map(|e| (f(e) - mean).powi(2))
+                .sum::<f64>())
+        .sqrt()
+    };
+    WheelErrors {
+        e_d: spread(|e| e.e_d),
+        e_b: spread(|e| e.e_b),
+        e_s: spread(|e| e.e_s),
+    }
 }
 
 /// Fits `E_d`, `E_b`, `E_s` to `laps`, starting from `start` (UMBmark's
@@ -523,14 +610,14 @@ pub fn fit(
     if laps.len() < 3 {
         return Err(ExactError::TooFewLaps { laps: laps.len() });
     }
-    let all: Vec<&LapTrack> = laps.iter().collect();
-    let probe = Problem::new(robot, &all);
+    let all: Vec<&Track> = laps.iter().map(|l| &l.track).collect();
+    let probe = Problem::new(robot, all.clone(), &[]);
     let points = probe.points();
     // A path needs several samples per leg, not only the two ends.
     if points < 10 * laps.len() {
         return Err(ExactError::NoPath { points });
     }
-    let (errors, problem) = solve(robot, &all, start)?;
+    let (errors, problem) = solve(robot, all, &[], start)?;
     let jacobian = problem
         .jacobian()
         .ok_or_else(|| ExactError::NoConvergence {
@@ -538,16 +625,13 @@ pub fn fit(
         })?;
     let condition = condition_number(&jacobian);
     // An error the laps cannot see may also wander off while the others fit.
-    let plausible = [errors.e_d, errors.e_b, errors.e_s]
-        .iter()
-        .all(|e| (PLAUSIBLE_ERROR.0..=PLAUSIBLE_ERROR.1).contains(e));
-    if !plausible || condition.is_nan() || condition > options.max_condition {
+    if !plausible(&errors) || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
             condition,
             max: options.max_condition,
         });
     }
-    let residuals = problem.residuals.clone().unwrap_or_default();
+    let residuals = problem.residuals_at_optimum();
     let rms_residual_m = (residuals.norm_squared() / (residuals.len() / 3).max(1) as f64).sqrt();
 
     // Jackknife over groups of laps (each lap its own group when there are
@@ -557,33 +641,19 @@ pub fn fit(
     let group_fits: Vec<WheelErrors> = (0..groups)
         .into_par_iter()
         .map(|group| {
-            let others: Vec<&LapTrack> = laps
+            let others: Vec<&Track> = laps
                 .iter()
                 .enumerate()
                 .filter(|(i, _)| i % groups != group)
-                .map(|(_, l)| l)
+                .map(|(_, l)| &l.track)
                 .collect();
-            solve(robot, &others, errors).map(|(e, _)| e)
+            solve(robot, others, &[], errors).map(|(e, _)| e)
         })
         .collect::<Result<_, _>>()?;
     let leave_one_out: Vec<WheelErrors> = (0..laps.len()).map(|i| group_fits[i % groups]).collect();
-    let g = groups as f64;
-    let jackknife = |f: fn(&WheelErrors) -> f64| {
-        let mean = group_fits.iter().map(f).sum::<f64>() / g;
-        ((g - 1.0) / g
-            * group_fits
-                .iter()
-                .map(|e| (f(e) - mean).powi(2))
-                .sum::<f64>())
-        .sqrt()
-    };
     Ok(ExactFit {
         errors,
-        standard_errors: WheelErrors {
-            e_d: jackknife(|e| e.e_d),
-            e_b: jackknife(|e| e.e_b),
-            e_s: jackknife(|e| e.e_s),
-        },
+        standard_errors: jackknife(&group_fits),
         rms_residual_m,
         laps: laps.len(),
         points,
@@ -696,14 +766,14 @@ mod tests {
             }
             reckoner.pose().translation.vector
         };
-        let gap = (end(&sim.encoders) - end(&track.encoders)).norm();
+        let gap = (end(&sim.encoders) - end(&track.track.encoders)).norm();
         // The midpoint rule over every sample agrees with the arcs too.
         let (midpoint, _) = crate::odometry::integrate(other, &sim.encoders);
         assert!((midpoint.translation.vector - end(&sim.encoders)).norm() < 1e-6);
         assert!(
-            track.encoders.len() * 10 < sim.encoders.len(),
+            track.track.encoders.len() * 10 < sim.encoders.len(),
             "{} of {} samples kept",
-            track.encoders.len(),
+            track.track.encoders.len(),
             sim.encoders.len()
         );
         // Step by step, the integer counts of an on-the-spot turn alternate
@@ -712,7 +782,7 @@ mod tests {
         // merge tolerance, sets the 0.1 mm between the two (a hundredth of
         // the tolerance leaves it as it is).
         assert!(gap < 2e-4, "lap ends {gap:e} m apart");
-        let points = track.truth_in_lap.len();
+        let points = track.track.points.len();
         assert!((options.max_points_per_lap / 2..=options.max_points_per_lap).contains(&points));
     }
 
@@ -746,14 +816,14 @@ mod tests {
             ..SimConfig::default()
         };
         let (robot, mut tracks) = laps(&["cw", "ccw", "cw", "ccw"], &config);
-        for track in &mut tracks {
+        for LapTrack { track, .. } in &mut tracks {
             let first = track.encoders[0];
             for s in &mut track.encoders {
                 s.right_ticks = first.right_ticks + (s.left_ticks - first.left_ticks);
             }
             let mut x = 0.0;
             let mut last = first;
-            track.truth_in_lap = track
+            track.points = track
                 .encoders
                 .iter()
                 .map(|s| {
@@ -773,9 +843,9 @@ mod tests {
     #[test]
     fn laps_without_a_path_are_refused() {
         let (robot, mut tracks) = laps(&["cw", "ccw", "ccw"], &SimConfig::default());
-        for track in &mut tracks {
-            let (first, last) = (track.truth_in_lap[0], *track.truth_in_lap.last().unwrap());
-            track.truth_in_lap = vec![first, last];
+        for LapTrack { track, .. } in &mut tracks {
+            let (first, last) = (track.points[0], *track.points.last().unwrap());
+            track.points = vec![first, last];
         }
         assert_eq!(
             fit(&robot, &tracks, WheelErrors::NONE, &ExactOptions::default()),

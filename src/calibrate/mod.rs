@@ -20,6 +20,7 @@
 //! samples to [`recording`].
 
 mod assemble;
+pub mod drive;
 pub mod exact;
 pub mod figures;
 pub mod read_back;

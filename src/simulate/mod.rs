@@ -1,5 +1,6 @@
 //! Stage `simulate`: a kinematic simulator of a differential-drive robot
-//! driving the UMBmark square under its own nominal odometry.
+//! driving the UMBmark square under its own nominal odometry, and driving
+//! about at random (straights, arcs, turns on the spot, stops).
 //!
 //! In: a [`SimConfig`] (nominal robot, true errors `E_d`, `E_b`, `E_s`, the
 //! laps, speeds, rates, noise, seed). Out: a [`Simulation`]: encoder and
@@ -68,8 +69,38 @@ pub struct Simulation {
     /// Each lap's true motion: when the wheels set off and came to rest,
     /// and the true poses there.
     pub lap_motion: Vec<LapMotion>,
+    /// What happened to the ground truth during the ordinary driving.
+    pub drive: DriveEvents,
     /// The configuration that made it.
     pub config: SimConfig,
+}
+
+/// The ordinary driving's span and what happened to its ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriveEvents {
+    /// When the ordinary driving started and ended, ns (none without it).
+    pub span_ns: Option<(i64, i64)>,
+    /// When the robot was carried (start, end), ns.
+    pub carried_ns: Option<(i64, i64)>,
+    /// When the ground truth jumped, ns, and by how much to the side
+    /// (world y), m.
+    pub jump: Option<(i64, f64)>,
+    /// When the ground truth was missing (start, end), ns.
+    pub truth_gap_ns: Option<(i64, i64)>,
+}
+
+impl DriveEvents {
+    /// The ground truth as the jump and the gap leave it.
+    fn apply(&self, truth: &mut Vec<PoseSample>) {
+        if let Some((at_ns, offset_m)) = self.jump {
+            for sample in truth.iter_mut().filter(|s| s.time_ns >= at_ns) {
+                sample.pose_in_world.translation.y += offset_m;
+            }
+        }
+        if let Some((from_ns, to_ns)) = self.truth_gap_ns {
+            truth.retain(|s| !(from_ns..to_ns).contains(&s.time_ns));
+        }
+    }
 }
 
 /// One simulated lap's true motion, rest to rest.
@@ -411,6 +442,70 @@ impl Builder<'_> {
         );
     }
 
+    /// A uniform random number in `[low, high)`.
+    fn uniform(&mut self, low: f64, high: f64) -> f64 {
+        low + (high - low) * Distribution::<f64>::sample(&rand_distr::StandardUniform, &mut self.rng)
+    }
+
+    /// `drive_s` of ordinary driving: random straights (one in ten in
+    /// reverse), arcs of either hand, turns on the spot and stops, until
+    /// the time is up; the carry, the jump and the gap of the ground truth
+    /// at their places in it.
+    fn ordinary_drive(&mut self) -> DriveEvents {
+        let c = self.config;
+        let mut events = DriveEvents::default();
+        if c.drive_s <= 0.0 {
+            return events;
+        }
+        let r = 0.5 * c.wheel_diameter_m;
+        let half_b = 0.5 * c.wheelbase_m;
+        let start_ns = self.now_ns;
+        let end_ns = start_ns + seconds_ns(c.drive_s);
+        let at = |share: f64| start_ns + seconds_ns(share * c.drive_s);
+        let (carry_at, jump_at, gap_at) = (at(0.5), at(0.5), at(1.0 / 3.0));
+        while self.now_ns < end_ns {
+            if c.drive_carry && events.carried_ns.is_none() && self.now_ns >= carry_at {
+                self.rest(0.5);
+                let from = self.now_ns;
+                let to = self.pose * pose2(0.0, 1.0, 0.0);
+                self.push(seconds_ns(c.carry_s), Motion::Carry { to });
+                events.carried_ns = Some((from, self.now_ns));
+                self.rest(0.5);
+            }
+            let kind = self.uniform(0.0, 1.0);
+            let sign = if self.uniform(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
+            if kind < 0.3 {
+                let length = self.uniform(0.5, 3.0);
+                let length = if kind < 0.03 { -length } else { length };
+                self.drive([length / r; 2], c.speed_mps, c.slip_per_leg, None);
+            } else if kind < 0.65 {
+                let radius = self.uniform(0.5, 3.0);
+                let angle = self.uniform(30.0, 180.0).to_radians();
+                let wheels = [
+                    (radius - sign * half_b) * angle / r,
+                    (radius + sign * half_b) * angle / r,
+                ];
+                self.drive(wheels, c.speed_mps, c.slip_per_leg, None);
+            } else if kind < 0.9 {
+                let angle = sign * self.uniform(20.0, 180.0).to_radians();
+                let wheel = angle * half_b / r;
+                let speed = c.turn_rate_dps.to_radians() * half_b;
+                self.drive([-wheel, wheel], speed, c.slip_per_turn, None);
+            } else {
+                let pause = self.uniform(0.5, 2.0);
+                self.rest(pause);
+            }
+        }
+        events.span_ns = Some((start_ns, self.now_ns));
+        if c.drive_jump_m > 0.0 {
+            events.jump = Some((jump_at, c.drive_jump_m));
+        }
+        if c.drive_truth_gap_s > 0.0 {
+            events.truth_gap_ns = Some((gap_at, gap_at + seconds_ns(c.drive_truth_gap_s)));
+        }
+        events
+    }
+
     fn lap(&mut self, lap: LapSpec) {
         let c = self.config;
         let r = 0.5 * c.wheel_diameter_m;
@@ -481,13 +576,16 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
             builder.rest(config.lap_pause_s);
         }
     }
+    let events = builder.ordinary_drive();
     builder.rest(1.0);
     let end_ns = builder.now_ns;
     let Builder {
         pieces, mut rng, ..
     } = builder;
 
-    let (encoders, ground_truth) = sample(config, &pieces, end_ns, truth.wheelbase_m, &mut rng);
+    let (encoders, mut ground_truth) =
+        sample(config, &pieces, end_ns, truth.wheelbase_m, &mut rng);
+    events.apply(&mut ground_truth);
 
     Ok(Simulation {
         robot: RobotParams {
@@ -503,6 +601,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
         encoders,
         ground_truth,
         lap_motion,
+        drive: events,
         config: config.clone(),
     })
 }

@@ -18,10 +18,15 @@ pub struct LapSpec {
     pub bumps: bool,
 }
 
-/// Parses a lap program such as `5cw,5ccw` or `cw,ccw,2cw+bumps`.
+/// Parses a lap program such as `5cw,5ccw` or `cw,ccw,2cw+bumps`; `none`
+/// is no lap (a recording of ordinary driving alone, with `drive_s`).
 pub fn parse_laps(program: &str) -> Result<Vec<LapSpec>, String> {
     let mut laps = Vec::new();
-    for item in program.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for item in program
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty() && *s != "none")
+    {
         let (body, bumps) = match item.strip_suffix("+bumps") {
             Some(body) => (body, true),
             None => (item, false),
@@ -45,8 +50,8 @@ pub fn parse_laps(program: &str) -> Result<Vec<LapSpec>, String> {
         };
         laps.extend(std::iter::repeat_n(LapSpec { direction, bumps }, count));
     }
-    if laps.is_empty() {
-        return Err("the lap program is empty".to_string());
+    if laps.is_empty() && program.trim() != "none" {
+        return Err("the lap program is empty (`none` drives no lap)".to_string());
     }
     Ok(laps)
 }
@@ -231,10 +236,17 @@ pub(super) fn check(config: &SimConfig) -> Result<Vec<LapSpec>, SimError> {
             parameter.check(value)?;
         }
     }
-    parse_laps(&config.laps).map_err(|reason| SimError::Laps {
+    let laps = parse_laps(&config.laps).map_err(|reason| SimError::Laps {
         program: config.laps.clone(),
         reason,
-    })
+    })?;
+    if laps.is_empty() && config.drive_s <= 0.0 {
+        return Err(SimError::Laps {
+            program: config.laps.clone(),
+            reason: "no lap and no ordinary driving (drive_s) leave nothing to drive".to_string(),
+        });
+    }
+    Ok(laps)
 }
 
 sim_parameters! {
@@ -256,8 +268,22 @@ sim_parameters! {
     e_b: f64 = 1.0; Positive,
     /// True scale error `E_s = (D_R + D_L) / 2 / D_nominal`.
     e_s: f64 = 1.0; Positive,
-    /// The laps, e.g. `5cw,5ccw` or `cw,ccw+bumps`.
+    /// The laps, e.g. `5cw,5ccw` or `cw,ccw+bumps`, or `none`.
     laps: String = "5cw,5ccw".to_string(); Any,
+    /// Ordinary driving after the laps, s: random straights (some in
+    /// reverse), arcs both ways, turns on the spot and stops, with the
+    /// slips of legs (straights, arcs) and turns.
+    drive_s: f64 = 0.0; NonNegative,
+    /// Half way through the ordinary driving, the robot is carried 1 m
+    /// aside (the wheels stand still, the ground truth moves).
+    drive_carry: bool = false; Any,
+    /// Half way through the ordinary driving, the ground truth jumps by
+    /// this much to the side and keeps the offset (a localiser's
+    /// correction), m.
+    drive_jump_m: f64 = 0.0; NonNegative,
+    /// A third of the way through the ordinary driving, the ground truth
+    /// is missing for this long (a tracker that lost the robot), s.
+    drive_truth_gap_s: f64 = 0.0; NonNegative,
     /// Cruise speed on the legs, m/s.
     speed_mps: f64 = 0.5; Positive,
     /// Cruise turn rate at the corners, deg/s.

@@ -1,0 +1,926 @@
+//! Stage `drive`: the exact calibration over a whole drive, laps or not.
+//!
+//! In: the robot's nominal parameters and, per recording, its cleaned
+//! encoder samples and its ground truth along the path ([`DriveData`]).
+//! Out: a [`DriveCalibration`] (`E_d`, `E_b`, `E_s` with block standard
+//! errors, what was left out and down-weighted, the kinds of motion, and
+//! held-out errors per stretch length), or why the drive cannot give one
+//! ([`DriveError`]).
+//!
+//! The drive is cut into stretches of about [`DriveOptions::stretch_m`] of
+//! wheel travel, or ending where the robot comes to rest; the residual of a
+//! stretch is its dead-reckoned motion minus the ground truth's (the exact
+//! fit's residual, [`exact::track_residuals`]). Before that, the ground
+//! truth is checked against the nominal odometry sample by sample: a pose
+//! that moves far more than the wheels allow (a localiser's correction, a
+//! glitch), ground truth that moves while the wheels stand still (the
+//! robot carried) and a gap longer than [`DriveOptions::max_gap_ns`] end a
+//! chain of stretches; the next starts after them. Those are left out and
+//! counted. The fit is iteratively reweighted least squares with Huber's
+//! weights on each stretch's residual, so a slip or a glitch that passed
+//! the checks cannot steer it; the stretches are then dealt, in time order,
+//! into contiguous blocks, and each block is left out in turn: the spread
+//! of those fits gives the standard errors (correlated errors stay within a
+//! block), and each fit, judged on the block it left out, gives the
+//! held-out error over stretches of each length.
+
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+use crate::{
+    calibrate::exact::{self, ExactError, Track, WheelErrors},
+    config::RobotParams,
+    math::{Pose2, heading_rad, wrap_angle_rad},
+    odometry::{DeadReckoner, OdometryParams},
+    samples::{EncoderSample, PoseSample},
+};
+
+/// One recording's drive: its cleaned encoder samples and its ground truth,
+/// each by time.
+#[derive(Debug, Clone, Default)]
+pub struct DriveData {
+    /// Encoder samples, cleaned, by time.
+    pub encoders: Vec<EncoderSample>,
+    /// Ground-truth poses, by time (the poses measured at once where the
+    /// source has such).
+    pub truth: Vec<PoseSample>,
+}
+
+/// Options of the drive-wide calibration.
+#[derive(Debug, Clone)]
+pub struct DriveOptions {
+    /// Wheel travel (mean of both wheels' distances) after which a stretch
+    /// ends, m.
+    pub stretch_m: f64,
+    /// Least wheel travel of a stretch that ends at a rest, m.
+    pub min_stretch_m: f64,
+    /// Longest time between two ground-truth poses inside a stretch, ns.
+    pub max_gap_ns: i64,
+    /// A ground-truth motion between two poses that differs from the
+    /// odometry's by more than this plus [`DriveOptions::jump_share`] of the
+    /// travel is a jump, m.
+    pub jump_m: f64,
+    /// The same for the heading, rad.
+    pub jump_rad: f64,
+    /// Share of the motion itself a jump must exceed besides.
+    pub jump_share: f64,
+    /// Blocks in time for the standard errors and the held-out errors.
+    pub blocks: usize,
+    /// Fewest stretches per block.
+    pub min_stretches_per_block: usize,
+    /// Huber's threshold, in robust standard deviations of a residual.
+    pub huber_k: f64,
+    /// Reweighting rounds at most.
+    pub max_rounds: usize,
+    /// Least straight travel, m (the scale and the diameter ratio).
+    pub min_straight_m: f64,
+    /// Least turning each way, rad (the wheelbase, and the diameter ratio
+    /// apart from it).
+    pub min_turn_rad: f64,
+    /// The fit is refused above this condition number.
+    pub max_condition: f64,
+    /// Encoder samples are merged while dead reckoning stays this close, m.
+    pub merge_tolerance_m: f64,
+    /// Stretch lengths of the held-out errors, m (10 m is the headline).
+    pub holdout_lengths_m: Vec<f64>,
+}
+
+impl Default for DriveOptions {
+    fn default() -> Self {
+        Self {
+            stretch_m: 1.0,
+            min_stretch_m: 0.02,
+            max_gap_ns: 500_000_000,
+            jump_m: 0.02,
+            jump_rad: 0.05,
+            jump_share: 0.2,
+            blocks: 10,
+            min_stretches_per_block: 5,
+            huber_k: 3.0,
+            max_rounds: 6,
+            min_straight_m: 10.0,
+            min_turn_rad: 2.0 * std::f64::consts::PI,
+            max_condition: 1e8,
+            merge_tolerance_m: 1e-5,
+            holdout_lengths_m: vec![1.0, 2.0, 5.0, 10.0, 20.0],
+        }
+    }
+}
+
+/// The held-out length of the headline figure, m.
+pub const HOLDOUT_HEADLINE_M: f64 = 10.0;
+
+/// Why a drive gives no calibration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DriveError {
+    /// No ground truth along the drive.
+    #[error(
+        "no stretch of the drive has ground truth at both ends ({poses} ground-truth poses{})",
+        if *.left_out > 0 { format!(", {} stretches of it left out", .left_out) } else { String::new() }
+    )]
+    NoStretches {
+        /// Ground-truth poses in the drive.
+        poses: usize,
+        /// Chains ended by jumps, gaps or carrying.
+        left_out: usize,
+    },
+    /// The drive cannot tell the errors apart.
+    #[error("the drive cannot tell E_d, E_b and E_s apart: {}", .reasons.join("; "))]
+    Unobservable {
+        /// What is missing, and what to drive to fix it.
+        reasons: Vec<String>,
+        /// The kinds of motion it has.
+        motion: MotionShares,
+    },
+    /// The fit failed or is ill-conditioned.
+    #[error(transparent)]
+    Fit(#[from] ExactError),
+}
+
+/// How much of each kind of motion the stretches used hold.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct MotionShares {
+    /// Mean wheel travel of both wheels, m.
+    pub travel_m: f64,
+    /// Straight travel (turning radius above 10 m), forward and back, m.
+    pub straight_m: f64,
+    /// Of it, in reverse, m.
+    pub reverse_m: f64,
+    /// Travel along arcs (radius between b/8 and 10 m), m.
+    pub arc_m: f64,
+    /// Heading turned to the left along arcs, rad.
+    pub arc_left_rad: f64,
+    /// Heading turned to the right along arcs, rad.
+    pub arc_right_rad: f64,
+    /// Heading turned to the left on the spot (radius below b/8), rad.
+    pub spot_left_rad: f64,
+    /// Heading turned to the right on the spot, rad.
+    pub spot_right_rad: f64,
+}
+
+impl MotionShares {
+    /// Heading turned to the left, arcs and on the spot, rad.
+    pub fn left_rad(&self) -> f64 {
+        self.arc_left_rad + self.spot_left_rad
+    }
+
+    /// Heading turned to the right, rad.
+    pub fn right_rad(&self) -> f64 {
+        self.arc_right_rad + self.spot_right_rad
+    }
+
+    fn add_step(&mut self, left_m: f64, right_m: f64, half_b: f64) {
+        let ds = 0.5 * (left_m + right_m);
+        let turn = (right_m - left_m) / (2.0 * half_b);
+        let travel = 0.5 * (left_m.abs() + right_m.abs());
+        self.travel_m += travel;
+        if turn.abs() * 10.0 <= ds.abs() {
+            self.straight_m += ds.abs();
+            if ds < 0.0 {
+                self.reverse_m += ds.abs();
+            }
+        } else if ds.abs() * 8.0 < turn.abs() * 2.0 * half_b {
+            if turn > 0.0 {
+                self.spot_left_rad += turn;
+            } else {
+                self.spot_right_rad -= turn;
+            }
+        } else {
+            self.arc_m += ds.abs();
+            if turn > 0.0 {
+                self.arc_left_rad += turn;
+            } else {
+                self.arc_right_rad -= turn;
+            }
+        }
+    }
+
+    /// What the drive lacks to tell the errors apart, each with what to
+    /// drive.
+    fn lacking(&self, options: &DriveOptions) -> Vec<String> {
+        let mut reasons = Vec::new();
+        let min_deg = options.min_turn_rad.to_degrees();
+        for (side, turned) in [("left", self.left_rad()), ("right", self.right_rad())] {
+            if turned < 1e-3 {
+                reasons.push(format!(
+                    "no {side} turns: drive some (at least {min_deg:.0} deg in all)"
+                ));
+            } else if turned < options.min_turn_rad {
+                reasons.push(format!(
+                    "only {:.0} deg of {side} turns: drive at least {min_deg:.0} deg",
+                    turned.to_degrees()
+                ));
+            }
+        }
+        if self.straight_m < options.min_straight_m {
+            reasons.push(format!(
+                "only {:.1} m of straight travel: drive at least {:.0} m straight",
+                self.straight_m, options.min_straight_m
+            ));
+        }
+        reasons
+    }
+}
+
+/// Where the ground truth could not be used.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LeftOut {
+    /// Jumps of the ground truth against the odometry (a localiser's
+    /// correction, a glitch).
+    pub jumps: Vec<Event>,
+    /// The ground truth moved while the wheels stood still (carried).
+    pub carried: Vec<Event>,
+    /// Gaps of the ground truth while the wheels turned.
+    pub gaps: Vec<Event>,
+    /// Wheel travel without a stretch (in gaps, after jumps until the next
+    /// pose, or in the pieces too short to be one), m.
+    pub travel_m: f64,
+}
+
+/// A place where the ground truth was left out.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Event {
+    /// The recording (index in the run's order).
+    pub recording: usize,
+    /// Start, ns since the epoch.
+    pub start_ns: i64,
+    /// End, ns since the epoch.
+    pub end_ns: i64,
+    /// How far the ground truth moved from where the odometry says, m
+    /// (for a gap, the wheel travel in it).
+    pub size_m: f64,
+}
+
+/// How the robust loss treated the stretches.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Robust {
+    /// Robust standard deviation of one coordinate of a stretch's residual
+    /// (its median norm over 1.538), m.
+    pub scale_m: f64,
+    /// Residual norm above which a stretch is down-weighted, m.
+    pub threshold_m: f64,
+    /// Stretches down-weighted.
+    pub down_weighted: usize,
+    /// Share of the total weight they lost (0: none, 1: all).
+    pub weight_lost: f64,
+    /// Reweighting rounds.
+    pub rounds: usize,
+}
+
+/// The held-out errors over stretches of one length.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HoldoutRow {
+    /// Path length of the stretches (centre distance travelled), m.
+    pub length_m: f64,
+    /// Stretches of it judged.
+    pub stretches: usize,
+    /// RMS position error with the nominal parameters, m.
+    pub before_m: f64,
+    /// RMS position error with the parameters fitted without the block, m.
+    pub after_m: f64,
+}
+
+/// The held-out errors: each block judged with the fit made without it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Holdout {
+    /// RMS position error per [`HOLDOUT_HEADLINE_M`] of travel with the
+    /// nominal parameters, m (none when no block holds that much travel in
+    /// one chain).
+    pub before_m: Option<f64>,
+    /// The same with the parameters fitted without the block, m.
+    pub after_m: Option<f64>,
+    /// Per stretch length.
+    pub by_length: Vec<HoldoutRow>,
+}
+
+/// The drive-wide calibration.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DriveCalibration {
+    /// The errors that fit the drive best.
+    pub errors: WheelErrors,
+    /// Standard errors, from the fits each made without one block.
+    pub standard_errors: WheelErrors,
+    /// Blocks in time.
+    pub blocks: usize,
+    /// Condition number of the normal equations at the optimum.
+    pub condition: f64,
+    /// RMS of a stretch's residual coordinate at the optimum (weighted), m.
+    pub rms_residual_m: f64,
+    /// Stretches used.
+    pub stretches: usize,
+    /// The kinds of motion in them.
+    pub motion: MotionShares,
+    /// Where the ground truth was left out.
+    pub left_out: LeftOut,
+    /// What the robust loss did.
+    pub robust: Robust,
+    /// Held-out errors.
+    pub holdout: Holdout,
+}
+
+impl DriveCalibration {
+    /// The odometry with the fitted errors.
+    pub fn odometry(&self, robot: &RobotParams) -> OdometryParams {
+        self.errors.odometry(robot)
+    }
+}
+
+/// A stretch of the drive.
+#[derive(Debug, Clone)]
+struct Stretch {
+    track: Track,
+    /// Chain it belongs to: consecutive stretches of one chain share ends.
+    chain: usize,
+    /// Path length of the centre (nominal odometry), m.
+    path_m: f64,
+}
+
+/// The nominal odometry interpolated at the ground-truth times.
+struct Aligned {
+    /// Index of the truth pose.
+    truth: usize,
+    /// Dead-reckoned pose (heading unwrapped) and cumulative wheel travel.
+    odometry: Vector3<f64>,
+    travel_m: f64,
+}
+
+/// The nominal odometry at each ground-truth time inside the encoders'
+/// span.
+fn align(nominal: OdometryParams, data: &DriveData) -> Vec<Aligned> {
+    let mut reckoner = DeadReckoner::with_exact_arcs(nominal, Pose2::identity());
+    let mut travel = 0.0;
+    let mut out = Vec::with_capacity(data.truth.len());
+    let mut next = data.truth.iter().enumerate().peekable();
+    let mut previous: Option<(i64, Vector3<f64>, f64)> = None;
+    for sample in &data.encoders {
+        let step = reckoner.update(sample);
+        travel += 0.5 * (step.left_m.abs() + step.right_m.abs());
+        let p = reckoner.position_m();
+        let q1 = Vector3::new(p.x, p.y, reckoner.heading_rad());
+        let t1 = sample.time_ns;
+        while let Some(&(i, truth)) = next.peek() {
+            if truth.time_ns > t1 {
+                break;
+            }
+            next.next();
+            let Some((t0, q0, travel0)) = previous else {
+                // Before the first encoder sample: outside the span.
+                if truth.time_ns == t1 {
+                    out.push(Aligned {
+                        truth: i,
+                        odometry: q1,
+                        travel_m: travel,
+                    });
+                }
+                continue;
+            };
+            let f = if t1 > t0 {
+                (truth.time_ns - t0) as f64 / (t1 - t0) as f64
+            } else {
+                1.0
+            };
+            out.push(Aligned {
+                truth: i,
+                odometry: q0 + (q1 - q0) * f,
+                travel_m: travel0 + (travel - travel0) * f,
+            });
+        }
+        previous = Some((t1, q1, travel));
+    }
+    out
+}
+
+fn pose_of(q: &Vector3<f64>) -> Pose2 {
+    crate::math::pose2(q.x, q.y, q.z)
+}
+
+/// Travel below which two poses are at rest, m (a tenth of a millimetre).
+const STILL_M: f64 = 1e-4;
+
+/// The stretches of one recording's drive, and what was left out.
+fn stretches_of(
+    recording: usize,
+    data: &DriveData,
+    nominal: OdometryParams,
+    options: &DriveOptions,
+    first_chain: usize,
+    left_out: &mut LeftOut,
+) -> Vec<Stretch> {
+    let aligned = align(nominal, data);
+    let truth = |a: &Aligned| data.truth[a.truth];
+    // Chains: runs of aligned poses with no jump, gap or carry between them.
+    let mut chains: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut chain_start = 0;
+    let mut still_since: Option<usize> = None;
+    for i in 1..aligned.len() {
+        let (a, b) = (&aligned[i - 1], &aligned[i]);
+        let (ta, tb) = (truth(a), truth(b));
+        let travel = b.travel_m - a.travel_m;
+        let odometry = pose_of(&a.odometry).inverse() * pose_of(&b.odometry);
+        let true_motion = ta.pose_in_world.inverse() * tb.pose_in_world;
+        let off_m = (odometry.translation.vector - true_motion.translation.vector).norm();
+        let off_rad = wrap_angle_rad(heading_rad(&odometry) - heading_rad(&true_motion)).abs();
+        let mut cut = false;
+        if tb.time_ns - ta.time_ns > options.max_gap_ns {
+            cut = true;
+            if travel > STILL_M {
+                left_out.gaps.push(Event {
+                    recording,
+                    start_ns: ta.time_ns,
+                    end_ns: tb.time_ns,
+                    size_m: travel,
+                });
+            }
+        } else if off_m > options.jump_m + options.jump_share * travel
+            || off_rad
+                > options.jump_rad + options.jump_share * (b.odometry.z - a.odometry.z).abs()
+        {
+            cut = true;
+            note(
+                &mut left_out.jumps,
+                Event {
+                    recording,
+                    start_ns: ta.time_ns,
+                    end_ns: tb.time_ns,
+                    size_m: off_m,
+                },
+            );
+        }
+        // Carried: the wheels still, the ground truth drifting away from
+        // where the rest began.
+        if travel <= STILL_M {
+            let since = *still_since.get_or_insert(i - 1);
+            let moved = (truth(&aligned[since]).pose_in_world.inverse() * tb.pose_in_world)
+                .translation
+                .vector
+                .norm();
+            if !cut && moved > options.jump_m {
+                cut = true;
+                note(
+                    &mut left_out.carried,
+                    Event {
+                        recording,
+                        start_ns: truth(&aligned[since]).time_ns,
+                        end_ns: tb.time_ns,
+                        size_m: moved,
+                    },
+                );
+            }
+        } else {
+            still_since = None;
+        }
+        if cut {
+            if i - 1 > chain_start {
+                chains.push(chain_start..i);
+            }
+            left_out.travel_m += travel;
+            chain_start = i;
+        }
+    }
+    if aligned.len() > chain_start + 1 {
+        chains.push(chain_start..aligned.len());
+    }
+
+    let mut stretches = Vec::new();
+    for (c, chain) in chains.into_iter().enumerate() {
+        let at = &aligned[chain.clone()];
+        let moving = |k: usize| k + 1 < at.len() && at[k + 1].travel_m - at[k].travel_m > STILL_M;
+        let mut start = 0;
+        let mut k = 0;
+        while k + 1 < at.len() {
+            k += 1;
+            let travel = at[k].travel_m - at[start].travel_m;
+            let rests = !moving(k);
+            if travel >= options.stretch_m || (rests && travel >= options.min_stretch_m) {
+                stretches.push(make_stretch(
+                    data,
+                    &at[start],
+                    &at[k],
+                    first_chain + c,
+                    nominal,
+                    options,
+                ));
+                start = k;
+            }
+            if rests {
+                // Too little motion for a stretch is dropped; the next
+                // stretch starts where motion resumes (what creeps during
+                // the rest is left out of both odometry and ground truth).
+                left_out.travel_m += at[k].travel_m - at[start].travel_m;
+                while k + 1 < at.len() && !moving(k) {
+                    k += 1;
+                }
+                start = k;
+            }
+        }
+    }
+    stretches
+}
+
+/// Adds `event` to `events`, or lengthens the last one when `event`
+/// continues it (the poses of one carry, a glitch and its return).
+fn note(events: &mut Vec<Event>, event: Event) {
+    match events.last_mut() {
+        Some(last) if last.recording == event.recording && last.end_ns >= event.start_ns => {
+            last.end_ns = event.end_ns;
+            last.size_m = last.size_m.max(event.size_m);
+        }
+        _ => events.push(event),
+    }
+}
+
+fn make_stretch(
+    data: &DriveData,
+    from: &Aligned,
+    to: &Aligned,
+    chain: usize,
+    nominal: OdometryParams,
+    options: &DriveOptions,
+) -> Stretch {
+    let (a, b) = (data.truth[from.truth], data.truth[to.truth]);
+    let encoders = &data.encoders;
+    let first = encoders
+        .partition_point(|s| s.time_ns <= a.time_ns)
+        .saturating_sub(1);
+    let last = encoders
+        .partition_point(|s| s.time_ns < b.time_ns)
+        .min(encoders.len() - 1);
+    let points = vec![(a.time_ns, a.pose_in_world), (b.time_ns, b.pose_in_world)];
+    let track = Track::new(
+        &encoders[first..=last],
+        points,
+        nominal,
+        options.merge_tolerance_m,
+    );
+    let mut path_m = 0.0;
+    let mut reckoner = DeadReckoner::new(nominal, Pose2::identity());
+    for sample in &track.encoders {
+        path_m += reckoner.update(sample).distance_m.abs();
+    }
+    Stretch {
+        track,
+        chain,
+        path_m,
+    }
+}
+
+/// The kinds of motion in the stretches.
+fn motion_of(stretches: &[Stretch], nominal: OdometryParams) -> MotionShares {
+    let mut motion = MotionShares::default();
+    for stretch in stretches {
+        let mut reckoner = DeadReckoner::new(nominal, Pose2::identity());
+        for sample in &stretch.track.encoders {
+            let step = reckoner.update(sample);
+            motion.add_step(step.left_m, step.right_m, 0.5 * nominal.wheelbase_m);
+        }
+    }
+    motion
+}
+
+/// Per stretch, the norm of its (unweighted) residual with `odometry`.
+fn residual_norms(stretches: &[Stretch], odometry: OdometryParams, half_b: f64) -> Vec<f64> {
+    stretches
+        .par_iter()
+        .map(|s| {
+            let mut out = Vec::with_capacity(3);
+            exact::track_residuals(odometry, &s.track, half_b, &mut out);
+            out.iter().map(|r| r * r).sum::<f64>().sqrt()
+        })
+        .collect()
+}
+
+/// Median norm of a 3-D standard normal vector: the robust scale is the
+/// median norm over it.
+const MEDIAN_CHI3: f64 = 1.538;
+
+/// Huber's weights of residual norms `norms` with threshold `k * scale`.
+fn huber_weights(norms: &[f64], k: f64) -> (Vec<f64>, f64, f64) {
+    let mut sorted = norms.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    // Exact data give residuals at rounding level; no weight below that.
+    let scale = (median / MEDIAN_CHI3).max(1e-9);
+    let threshold = k * scale;
+    let weights = norms
+        .iter()
+        .map(|&n| if n > threshold { threshold / n } else { 1.0 })
+        .collect();
+    (weights, scale, threshold)
+}
+
+/// Calibrates from the drives of a run's recordings.
+pub fn calibrate(
+    robot: &RobotParams,
+    drives: &[DriveData],
+    start: WheelErrors,
+    options: &DriveOptions,
+) -> Result<DriveCalibration, DriveError> {
+    let nominal = OdometryParams::nominal(robot);
+    let half_b = 0.5 * robot.wheelbase_m;
+    let mut left_out = LeftOut {
+        jumps: Vec::new(),
+        carried: Vec::new(),
+        gaps: Vec::new(),
+        travel_m: 0.0,
+    };
+    let mut stretches: Vec<Stretch> = Vec::new();
+    for (i, data) in drives.iter().enumerate() {
+        let first_chain = stretches.last().map_or(0, |s| s.chain + 1) + i;
+        stretches.extend(stretches_of(
+            i,
+            data,
+            nominal,
+            options,
+            first_chain,
+            &mut left_out,
+        ));
+    }
+    if stretches.is_empty() {
+        return Err(DriveError::NoStretches {
+            poses: drives.iter().map(|d| d.truth.len()).sum(),
+            left_out: left_out.jumps.len() + left_out.carried.len() + left_out.gaps.len(),
+        });
+    }
+    let motion = motion_of(&stretches, nominal);
+    let mut reasons = motion.lacking(options);
+    let blocks = options
+        .blocks
+        .min(stretches.len() / options.min_stretches_per_block.max(1));
+    if blocks < 2 {
+        reasons.push(format!(
+            "only {} stretches ({:.1} m of travel): drive at least {} stretches of {} m",
+            stretches.len(),
+            motion.travel_m,
+            2 * options.min_stretches_per_block,
+            options.stretch_m
+        ));
+    }
+    if !reasons.is_empty() {
+        return Err(DriveError::Unobservable { reasons, motion });
+    }
+
+    // Iteratively reweighted least squares with Huber's weights.
+    let tracks: Vec<&Track> = stretches.iter().map(|s| &s.track).collect();
+    let mut weights: Vec<f64> = Vec::new();
+    let mut errors = start;
+    let mut robust = Robust {
+        scale_m: 0.0,
+        threshold_m: f64::INFINITY,
+        down_weighted: 0,
+        weight_lost: 0.0,
+        rounds: 0,
+    };
+    for round in 1..=options.max_rounds.max(1) {
+        let (fitted, _) = exact::solve(robot, tracks.clone(), &weights, errors)?;
+        errors = fitted;
+        let norms = residual_norms(&stretches, errors.odometry(robot), half_b);
+        let (next, scale_m, threshold_m) = huber_weights(&norms, options.huber_k);
+        let change = if weights.is_empty() {
+            next.iter().map(|w| 1.0 - w).fold(0.0, f64::max)
+        } else {
+            next.iter()
+                .zip(&weights)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        robust = Robust {
+            scale_m,
+            threshold_m,
+            down_weighted: next.iter().filter(|&&w| w < 1.0).count(),
+            weight_lost: next.iter().map(|w| 1.0 - w).sum::<f64>() / next.len() as f64,
+            rounds: round,
+        };
+        weights = next;
+        if change < 1e-3 {
+            break;
+        }
+    }
+    let (errors, problem) = exact::solve(robot, tracks.clone(), &weights, errors)?;
+    let jacobian = levenberg_marquardt::LeastSquaresProblem::jacobian(&problem).ok_or_else(|| {
+        ExactError::NoConvergence {
+            reason: "no Jacobian at the optimum".to_string(),
+        }
+    })?;
+    let condition = exact::condition_number(&jacobian);
+    if !exact::plausible(&errors) || condition.is_nan() || condition > options.max_condition {
+        return Err(ExactError::IllConditioned {
+            condition,
+            max: options.max_condition,
+        }
+        .into());
+    }
+    let residuals = problem.residuals_at_optimum();
+    let rms_residual_m = (residuals.norm_squared() / residuals.len().max(1) as f64).sqrt();
+
+    // Blocks in time: each left out in turn.
+    let block_of = |i: usize| i * blocks / stretches.len();
+    let block_fits: Vec<WheelErrors> = (0..blocks)
+        .into_par_iter()
+        .map(|block| {
+            let (kept, kept_weights): (Vec<&Track>, Vec<f64>) = stretches
+                .iter()
+                .zip(&weights)
+                .enumerate()
+                .filter(|(i, _)| block_of(*i) != block)
+                .map(|(_, (s, w))| (&s.track, *w))
+                .unzip();
+            exact::solve(robot, kept, &kept_weights, errors).map(|(e, _)| e)
+        })
+        .collect::<Result<_, _>>()?;
+    let holdout = holdout(
+        robot,
+        &stretches,
+        &block_fits,
+        block_of,
+        &options.holdout_lengths_m,
+    );
+    Ok(DriveCalibration {
+        errors,
+        standard_errors: exact::jackknife(&block_fits),
+        blocks,
+        condition,
+        rms_residual_m,
+        stretches: stretches.len(),
+        motion,
+        left_out,
+        robust,
+        holdout,
+    })
+}
+
+/// Each block judged with the fit made without it: per length, the RMS
+/// position error of the held-out stretches of that path length (chains
+/// of consecutive stretches inside one block), with the nominal parameters
+/// and with the block's fit.
+fn holdout(
+    robot: &RobotParams,
+    stretches: &[Stretch],
+    block_fits: &[WheelErrors],
+    block_of: impl Fn(usize) -> usize + Sync,
+    lengths_m: &[f64],
+) -> Holdout {
+    let nominal = OdometryParams::nominal(robot);
+    let motions = |odometry: &(dyn Fn(usize) -> OdometryParams + Sync)| -> Vec<Pose2> {
+        stretches
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| s.track.reckoned_motions(odometry(i))[0])
+            .collect()
+    };
+    let before = motions(&|_| nominal);
+    let after = motions(&|i| block_fits[block_of(i)].odometry(robot));
+    let truth: Vec<Pose2> = stretches
+        .iter()
+        .map(|s| s.track.points[0].1.inverse() * s.track.points[1].1)
+        .collect();
+    let by_length: Vec<HoldoutRow> = lengths_m
+        .iter()
+        .map(|&length_m| {
+            let (mut count, mut sum_before, mut sum_after) = (0, 0.0, 0.0);
+            for i in 0..stretches.len() {
+                let mut path = 0.0;
+                let (mut b, mut a, mut t) =
+                    (Pose2::identity(), Pose2::identity(), Pose2::identity());
+                for j in i..stretches.len() {
+                    if stretches[j].chain != stretches[i].chain || block_of(j) != block_of(i) {
+                        break;
+                    }
+                    b *= before[j];
+                    a *= after[j];
+                    t *= truth[j];
+                    path += stretches[j].path_m;
+                    if path >= length_m {
+                        count += 1;
+                        sum_before += (b.translation.vector - t.translation.vector).norm_squared();
+                        sum_after += (a.translation.vector - t.translation.vector).norm_squared();
+                        break;
+                    }
+                }
+            }
+            let rms = |sum: f64| (sum / count.max(1) as f64).sqrt();
+            HoldoutRow {
+                length_m,
+                stretches: count,
+                before_m: rms(sum_before),
+                after_m: rms(sum_after),
+            }
+        })
+        .filter(|row| row.stretches > 0)
+        .collect();
+    let headline = by_length
+        .iter()
+        .find(|row| (row.length_m - HOLDOUT_HEADLINE_M).abs() < 1e-9);
+    Holdout {
+        before_m: headline.map(|r| r.before_m),
+        after_m: headline.map(|r| r.after_m),
+        by_length,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulate::{SimConfig, simulate};
+
+    fn drive(config: &SimConfig) -> (RobotParams, DriveData) {
+        let sim = simulate(config).unwrap();
+        (
+            sim.robot,
+            DriveData {
+                encoders: sim.encoders,
+                truth: sim.ground_truth,
+            },
+        )
+    }
+
+    fn ordinary(seconds: f64) -> SimConfig {
+        SimConfig {
+            laps: "none".into(),
+            drive_s: seconds,
+            e_d: 1.002,
+            e_b: 1.01,
+            e_s: 0.995,
+            ..SimConfig::default()
+        }
+    }
+
+    fn relative(fitted: &WheelErrors, truth: (f64, f64, f64)) -> [f64; 3] {
+        [
+            fitted.e_d / truth.0 - 1.0,
+            fitted.e_b / truth.1 - 1.0,
+            fitted.e_s / truth.2 - 1.0,
+        ]
+    }
+
+    #[test]
+    fn a_noise_free_drive_gives_the_true_errors() {
+        let (robot, data) = drive(&ordinary(300.0));
+        let fit = calibrate(
+            &robot,
+            &[data],
+            WheelErrors::NONE,
+            &DriveOptions::default(),
+        )
+        .unwrap();
+        for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
+            assert!(r.abs() < 1e-3, "{:?}", fit.errors);
+        }
+        assert!(fit.motion.left_rad() > 2.0 * std::f64::consts::PI);
+        assert!(fit.motion.right_rad() > 2.0 * std::f64::consts::PI);
+        let after = fit.holdout.after_m.unwrap();
+        let before = fit.holdout.before_m.unwrap();
+        assert!(after < 0.1 * before, "{before} -> {after}");
+        assert!(fit.left_out.jumps.is_empty() && fit.left_out.gaps.is_empty());
+    }
+
+    #[test]
+    fn jumps_carrying_and_gaps_are_left_out_and_counted() {
+        let config = SimConfig {
+            drive_carry: true,
+            drive_jump_m: 0.3,
+            drive_truth_gap_s: 3.0,
+            ..ordinary(300.0)
+        };
+        let (robot, data) = drive(&config);
+        let fit = calibrate(
+            &robot,
+            &[data],
+            WheelErrors::NONE,
+            &DriveOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(fit.left_out.jumps.len(), 1, "{:?}", fit.left_out);
+        assert_eq!(fit.left_out.carried.len(), 1, "{:?}", fit.left_out);
+        assert!(fit.left_out.gaps.len() <= 1, "{:?}", fit.left_out);
+        for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
+            assert!(r.abs() < 1e-3, "{:?}", fit.errors);
+        }
+    }
+
+    #[test]
+    fn straight_driving_is_refused_with_what_to_drive() {
+        let (robot, mut data) = drive(&ordinary(200.0));
+        // The right wheel made to follow the left: no turn at all.
+        let first = data.encoders[0];
+        for s in &mut data.encoders {
+            s.right_ticks = first.right_ticks + (s.left_ticks - first.left_ticks);
+        }
+        let mut reckoner = DeadReckoner::new(OdometryParams::nominal(&robot), Pose2::identity());
+        let mut poses = Vec::new();
+        for s in &data.encoders {
+            reckoner.update(s);
+            poses.push(PoseSample::at(s.time_ns, reckoner.pose()));
+        }
+        data.truth = poses;
+        let error = calibrate(
+            &robot,
+            &[data],
+            WheelErrors::NONE,
+            &DriveOptions::default(),
+        )
+        .unwrap_err();
+        let text = error.to_string();
+        assert!(text.contains("no left turns: drive some"), "{text}");
+        assert!(text.contains("no right turns"), "{text}");
+    }
+}
