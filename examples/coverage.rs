@@ -48,7 +48,13 @@ fn main() {
             &CalibrateOptions::default(),
         )
         .expect("calibrated");
-        let fit = calibration.wheel_noise.as_ref().expect("a noise fit");
+        let fit = calibration
+            .umbmark
+            .as_ref()
+            .expect("UMBmark")
+            .wheel_noise
+            .as_ref()
+            .expect("a noise fit");
         fitted_sum.push(fit.noise.k_right_m + fit.noise.k_left_m);
         right_share.push(fit.noise.k_right_m / (fit.noise.k_right_m + fit.noise.k_left_m));
         for lap in &calibration.laps {
@@ -60,11 +66,18 @@ fn main() {
             in_sample.1 += 1;
         }
         if let Some(before) = &previous {
-            let noise = before.wheel_noise.as_ref().expect("a noise fit").noise;
+            let noise = before
+                .umbmark
+                .as_ref()
+                .expect("UMBmark")
+                .wheel_noise
+                .as_ref()
+                .expect("a noise fit")
+                .noise;
             for lap in &calibration.laps {
                 let cg: &DirectionFigures = match lap.measured.window.direction {
-                    Direction::Cw => &before.figures.cw,
-                    Direction::Ccw => &before.figures.ccw,
+                    Direction::Cw => &before.umbmark.as_ref().expect("UMBmark").figures.cw,
+                    Direction::Ccw => &before.umbmark.as_ref().expect("UMBmark").figures.ccw,
                 };
                 let r = Vector2::new(
                     lap.measured.error.x_m - cg.x_cg_m,

@@ -71,7 +71,13 @@ fn main() {
     for pair in 0..pairs {
         let fitted = run(2 * pair + 1);
         let judged = run(2 * pair + 2);
-        let exact = fitted.exact.as_ref().expect("an exact fit");
+        let exact = fitted
+            .umbmark
+            .as_ref()
+            .expect("UMBmark")
+            .exact
+            .as_ref()
+            .expect("an exact fit");
         let umbmark_m = e_max_syst(&judged, fitted.corrected_params());
         let exact_m = e_max_syst(&judged, exact.fit.errors.odometry(&fitted.run.robot));
         umbmark_sum += umbmark_m;

@@ -18,6 +18,7 @@ use std::{
 use rayon::prelude::*;
 
 use crate::{
+    calibrate::exact::WheelErrors,
     calibrate::umbmark::Direction,
     calibrate::{self, CalibrateOptions, Calibration, Input},
     input, output,
@@ -99,6 +100,12 @@ pub struct RunRow {
     pub wheel_noise_m: Option<f64>,
     /// Share of the laps inside their predicted 95% ellipse.
     pub share_inside_95: Option<f64>,
+    /// `E_d`, `E_b`, `E_s` of the drive-wide calibration.
+    pub drive: Option<WheelErrors>,
+    /// Its held-out RMS position error per 10 m with the fitted parameters, m.
+    pub drive_holdout_after_m: Option<f64>,
+    /// Why the run has no drive-wide calibration.
+    pub drive_refused: Option<String>,
     /// The run's report.
     pub report: Option<PathBuf>,
 }
@@ -201,7 +208,14 @@ fn write_outputs(
         ),
         (
             "paths.svg",
-            plots::paths_svg(&paths, &format!("{}: paths", run.name)),
+            (!paths.is_empty()).then(|| plots::paths_svg(&paths, &format!("{}: paths", run.name))),
+        ),
+        (
+            "drive-errors.svg",
+            plots::drive_errors_svg(
+                &report,
+                &format!("{}: held-out error of the drive-wide calibration", run.name),
+            ),
         ),
     ];
     let mut files = vec![
@@ -211,7 +225,7 @@ fn write_outputs(
     for (name, text) in report::controller::parameter_files(calibration, &options.controller_node) {
         files.push((name, text.into_bytes()));
     }
-    for (name, svg) in figures {
+    for (name, svg) in figures.into_iter().filter_map(|(n, svg)| Some((n, svg?))) {
         files.push((
             name,
             svg.map_err(|source| output::OutputError::Render {
@@ -266,6 +280,9 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             exact_refused: None,
             wheel_noise_m: None,
             share_inside_95: None,
+            drive: None,
+            drive_holdout_after_m: None,
+            drive_refused: None,
             report: None,
         },
         text: String::new(),
@@ -288,6 +305,9 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         writeln!(text, "  recording: {}", copy.display()).expect("writing to a Vec");
     }
     let lost = calibration.lost_something();
+    let umbmark = calibration.umbmark.as_ref().ok();
+    let exact = umbmark.and_then(|u| u.exact.as_ref().ok());
+    let drive = calibration.drive.as_ref().ok();
     RunResult {
         row: RunRow {
             name: run.name.clone(),
@@ -308,24 +328,27 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             }),
             laps_cw: calibration.laps_in(Direction::Cw, false),
             laps_ccw: calibration.laps_in(Direction::Ccw, false),
-            e_max_syst_m: Some(calibration.figures.e_max_syst_m),
-            e_max_syst_after_m: Some(calibration.after.figures.e_max_syst_m),
-            e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
-            held_out_after_m: calibration.after.held_out.map(|h| h.after_m),
-            e_d: Some(calibration.figures.e_d),
-            e_b: Some(calibration.figures.e_b),
-            exact_e_s: calibration.exact.as_ref().ok().map(|e| e.fit.errors.e_s),
-            exact_e_max_syst_after_loo_m: calibration
-                .exact
-                .as_ref()
-                .ok()
-                .map(|e| e.figures_loo.e_max_syst_m),
-            exact_refused: calibration.exact.as_ref().err().map(ToString::to_string),
-            wheel_noise_m: calibration
-                .wheel_noise
-                .as_ref()
+            e_max_syst_m: umbmark.map(|u| u.figures.e_max_syst_m),
+            e_max_syst_after_m: umbmark.map(|u| u.after.figures.e_max_syst_m),
+            e_max_syst_after_loo_m: umbmark
+                .and_then(|u| u.after.leave_one_out.map(|f| f.e_max_syst_m)),
+            held_out_after_m: umbmark.and_then(|u| u.after.held_out.map(|h| h.after_m)),
+            e_d: umbmark.map(|u| u.figures.e_d),
+            e_b: umbmark.map(|u| u.figures.e_b),
+            exact_e_s: exact.map(|e| e.fit.errors.e_s),
+            exact_e_max_syst_after_loo_m: exact.map(|e| e.figures_loo.e_max_syst_m),
+            exact_refused: umbmark
+                .and_then(|u| u.exact.as_ref().err())
+                .map(ToString::to_string),
+            wheel_noise_m: umbmark
+                .and_then(|u| u.wheel_noise.as_ref())
                 .map(|f| f.noise.k_right_m.max(f.noise.k_left_m)),
-            share_inside_95: calibration.wheel_noise.as_ref().map(|f| f.share_inside_95),
+            share_inside_95: umbmark
+                .and_then(|u| u.wheel_noise.as_ref())
+                .map(|f| f.share_inside_95),
+            drive: drive.map(|d| d.errors),
+            drive_holdout_after_m: drive.and_then(|d| d.holdout.after_m),
+            drive_refused: calibration.drive.as_ref().err().map(ToString::to_string),
             report: Some(report_path),
         },
         text: String::from_utf8(text).expect("the summary is UTF-8"),

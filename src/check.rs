@@ -533,6 +533,9 @@ mod tests {
             exact_refused: None,
             wheel_noise_m: Some(2e-6),
             share_inside_95: Some(0.9),
+            drive: None,
+            drive_holdout_after_m: Some(0.006),
+            drive_refused: None,
             report: None,
         }
     }

@@ -4,7 +4,8 @@
 //! stops here with why.
 //!
 //! In: the [`Recording`]s of a run. Out: [`Assembled`] laps, or the error
-//! that ends the run.
+//! that ends the run (a run without laps in a direction is assembled, with
+//! why it gives no UMBmark, for the drive-wide calibration).
 
 use super::{CalibrateError, MeasuredLap, Recording, Result, SkippedStretch, lap_sets};
 use crate::{
@@ -32,12 +33,16 @@ pub struct Run {
 }
 
 /// The laps of a run, pooled from its recordings.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Assembled {
     /// The run.
     pub run: Run,
     /// All laps, by recording order then start time.
     pub laps: Vec<MeasuredLap>,
+    /// Why the laps give no UMBmark ([`CalibrateError::NoLaps`]): a
+    /// direction without laps. The run may still be calibrated from the
+    /// whole drive.
+    pub no_umbmark: Option<CalibrateError>,
 }
 
 /// Pools the laps of `recordings` (at least one), which must be of one robot.
@@ -76,10 +81,11 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
         }
     };
     let systematic = lap_sets(&laps, false);
+    let mut no_umbmark = None;
     for (direction, laps_in) in systematic.iter() {
-        if laps_in.is_empty() {
+        if laps_in.is_empty() && no_umbmark.is_none() {
             wrong_side(&robot, &recordings)?;
-            return Err(CalibrateError::NoLaps {
+            no_umbmark = Some(CalibrateError::NoLaps {
                 direction,
                 inputs: recordings
                     .iter()
@@ -88,10 +94,10 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
                     .join(", "),
                 skipped: skipped.len(),
                 first_skipped: skipped.first().map(|s| s.stretch.reason.clone()),
-                notes: warnings,
+                notes: warnings.clone(),
             });
         }
-        if laps_in.len() < 5 {
+        if !laps_in.is_empty() && laps_in.len() < 5 {
             warnings.push(Warning::FewLaps {
                 direction,
                 count: laps_in.len(),
@@ -108,6 +114,7 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             warnings,
         },
         laps,
+        no_umbmark,
     })
 }
 

@@ -46,6 +46,20 @@ pub struct DriveData {
     pub truth: Vec<PoseSample>,
 }
 
+impl DriveData {
+    /// Puts the ground truth in order of time, one pose per time, and keeps
+    /// the poses measured at once when the source has such (a TF chain's
+    /// poses between its slow link's samples are interpolated).
+    pub fn settle(&mut self) {
+        self.truth.sort_by_key(|s| s.time_ns);
+        self.truth.dedup_by_key(|s| s.time_ns);
+        let measured = |s: &PoseSample| s.measured_ns == [s.time_ns; 2];
+        if self.truth.iter().filter(|s| measured(s)).count() >= 2 {
+            self.truth.retain(measured);
+        }
+    }
+}
+
 /// Options of the drive-wide calibration.
 #[derive(Debug, Clone)]
 pub struct DriveOptions {
@@ -432,8 +446,7 @@ fn stretches_of(
                 });
             }
         } else if off_m > options.jump_m + options.jump_share * travel
-            || off_rad
-                > options.jump_rad + options.jump_share * (b.odometry.z - a.odometry.z).abs()
+            || off_rad > options.jump_rad + options.jump_share * (b.odometry.z - a.odometry.z).abs()
         {
             cut = true;
             note(
@@ -696,11 +709,12 @@ pub fn calibrate(
         }
     }
     let (errors, problem) = exact::solve(robot, tracks.clone(), &weights, errors)?;
-    let jacobian = levenberg_marquardt::LeastSquaresProblem::jacobian(&problem).ok_or_else(|| {
-        ExactError::NoConvergence {
-            reason: "no Jacobian at the optimum".to_string(),
-        }
-    })?;
+    let jacobian =
+        levenberg_marquardt::LeastSquaresProblem::jacobian(&problem).ok_or_else(|| {
+            ExactError::NoConvergence {
+                reason: "no Jacobian at the optimum".to_string(),
+            }
+        })?;
     let condition = exact::condition_number(&jacobian);
     if !exact::plausible(&errors) || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
@@ -855,13 +869,7 @@ mod tests {
     #[test]
     fn a_noise_free_drive_gives_the_true_errors() {
         let (robot, data) = drive(&ordinary(300.0));
-        let fit = calibrate(
-            &robot,
-            &[data],
-            WheelErrors::NONE,
-            &DriveOptions::default(),
-        )
-        .unwrap();
+        let fit = calibrate(&robot, &[data], WheelErrors::NONE, &DriveOptions::default()).unwrap();
         for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
             assert!(r.abs() < 1e-3, "{:?}", fit.errors);
         }
@@ -882,13 +890,7 @@ mod tests {
             ..ordinary(300.0)
         };
         let (robot, data) = drive(&config);
-        let fit = calibrate(
-            &robot,
-            &[data],
-            WheelErrors::NONE,
-            &DriveOptions::default(),
-        )
-        .unwrap();
+        let fit = calibrate(&robot, &[data], WheelErrors::NONE, &DriveOptions::default()).unwrap();
         assert_eq!(fit.left_out.jumps.len(), 1, "{:?}", fit.left_out);
         assert_eq!(fit.left_out.carried.len(), 1, "{:?}", fit.left_out);
         assert!(fit.left_out.gaps.len() <= 1, "{:?}", fit.left_out);
@@ -912,13 +914,8 @@ mod tests {
             poses.push(PoseSample::at(s.time_ns, reckoner.pose()));
         }
         data.truth = poses;
-        let error = calibrate(
-            &robot,
-            &[data],
-            WheelErrors::NONE,
-            &DriveOptions::default(),
-        )
-        .unwrap_err();
+        let error =
+            calibrate(&robot, &[data], WheelErrors::NONE, &DriveOptions::default()).unwrap_err();
         let text = error.to_string();
         assert!(text.contains("no left turns: drive some"), "{text}");
         assert!(text.contains("no right turns"), "{text}");

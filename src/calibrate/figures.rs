@@ -324,14 +324,7 @@ pub fn exact_calibration<'a>(
         .filter_map(|(lap, track)| Some((lap, track?)))
         .unzip();
     let fit = exact::fit(robot, &tracks, start, &ExactOptions::default())?;
-    let (c_l, c_r) = fit.errors.factors();
-    let correction = Correction {
-        wheelbase_m: fit.errors.e_b * robot.wheelbase_m,
-        left_wheel_diameter_m: c_l * robot.wheel_diameter_m,
-        right_wheel_diameter_m: c_r * robot.wheel_diameter_m,
-        c_l,
-        c_r,
-    };
+    let correction = Correction::of(robot, &fit.errors);
     let error_with = |lap: &'a MeasuredLap, track: &LapTrack, errors: &WheelErrors| {
         let (calculated, turn) = track.end(errors.odometry(robot));
         (lap, return_error(&lap.absolute_in_lap, &calculated, turn))

@@ -10,8 +10,13 @@
 //! figures     UMBmark on the nominal return errors      -> Umbmark
 //! read_back   each lap read back once, in parallel      -> ReadBack
 //! figures     after correction, leave-one-out, wheel noise, exact fit,
-//!             extended UMBmark                          -> Calibration
+//!             extended UMBmark                          -> LapCalibration
+//! drive       the exact calibration over the whole drive,
+//!             laps or not                               -> DriveCalibration
 //! ```
+//!
+//! A run without laps in a direction has no UMBmark; it is calibrated from
+//! the drive alone, and stops only when that fails too.
 //!
 //! In: the recordings of one run ([`Input`]s) and [`CalibrateOptions`].
 //! Out: a [`Calibration`]. A new calibration method is a function of the
@@ -46,7 +51,8 @@ pub use recording::{
 };
 
 use crate::{
-    calibrate::exact::{ExactError, ExactOptions},
+    calibrate::drive::{DriveCalibration, DriveData, DriveError},
+    calibrate::exact::{ExactError, ExactOptions, WheelErrors},
     calibrate::umbmark::{Correction, Direction, Figures, Nonsystematic, PerDirection},
     calibrate::uncertainty::NoiseFit,
     config,
@@ -94,6 +100,12 @@ pub enum CalibrateError {
     Damaged {
         path: PathBuf,
         problems: Vec<String>,
+    },
+    /// Neither the laps nor the drive give a calibration.
+    #[error("{laps}; nor can the whole drive be calibrated: {drive}")]
+    Uncalibrated {
+        laps: Box<CalibrateError>,
+        drive: DriveError,
     },
     /// The recordings of one run describe different robots.
     #[error("{path} has other robot parameters than {first}: one run must be one robot")]
@@ -179,14 +191,9 @@ pub fn lap_sets<L: AsRef<MeasuredLap>>(laps: &[L], bumps: bool) -> PerDirection<
     })
 }
 
-/// The outcome of a calibration run.
+/// UMBmark and everything that rests on the laps.
 #[derive(Debug, Clone)]
-pub struct Calibration {
-    /// The run: its recordings, robot, square, skipped stretches and
-    /// warnings.
-    pub run: Run,
-    /// All laps, by recording order then start time.
-    pub laps: Vec<Lap>,
+pub struct LapCalibration {
     /// UMBmark figures of the bump-free laps.
     pub figures: Figures,
     /// The corrected parameters.
@@ -203,11 +210,44 @@ pub struct Calibration {
     pub exact: std::result::Result<ExactCalibration, ExactError>,
 }
 
+/// The outcome of a calibration run: UMBmark from the laps, the drive-wide
+/// calibration from the whole drive, or both.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// The run: its recordings, robot, square, skipped stretches and
+    /// warnings.
+    pub run: Run,
+    /// All laps, by recording order then start time (none without UMBmark).
+    pub laps: Vec<Lap>,
+    /// UMBmark and what rests on the laps, or why the laps give none (a
+    /// direction without laps).
+    pub umbmark: std::result::Result<LapCalibration, String>,
+    /// The exact calibration over the whole drive, or why the drive gives
+    /// none.
+    pub drive: std::result::Result<DriveCalibration, DriveError>,
+}
+
 impl Calibration {
-    /// The odometry with the corrected parameters.
+    /// The odometry the run corrects to: UMBmark's, or without laps the
+    /// drive-wide calibration's.
     pub fn corrected_params(&self) -> OdometryParams {
-        let c = &self.correction;
-        OdometryParams::corrected(&self.run.robot, c.c_l, c.c_r, c.wheelbase_m)
+        match (&self.umbmark, &self.drive) {
+            (Ok(laps), _) => {
+                let c = &laps.correction;
+                OdometryParams::corrected(&self.run.robot, c.c_l, c.c_r, c.wheelbase_m)
+            }
+            (Err(_), Ok(drive)) => drive.odometry(&self.run.robot),
+            (Err(_), Err(_)) => unreachable!("a calibration has UMBmark or the drive's"),
+        }
+    }
+
+    /// The correction the run applies, as [`Calibration::corrected_params`].
+    pub fn correction(&self) -> Correction {
+        match (&self.umbmark, &self.drive) {
+            (Ok(laps), _) => laps.correction,
+            (Err(_), Ok(drive)) => Correction::of(&self.run.robot, &drive.errors),
+            (Err(_), Err(_)) => unreachable!("a calibration has UMBmark or the drive's"),
+        }
     }
 
     /// How many laps of `direction` there are, bump runs or not.
@@ -215,9 +255,10 @@ impl Calibration {
         lap_sets(&self.laps, bumps).get(direction).len()
     }
 
-    /// Whether anything was skipped or lost (exit code 3).
+    /// Whether anything was skipped or lost (exit code 3). Without laps,
+    /// the stretches of motion that are not laps are the drive itself.
     pub fn lost_something(&self) -> bool {
-        !self.run.skipped.is_empty()
+        (self.umbmark.is_ok() && !self.run.skipped.is_empty())
             || self.run.recordings.iter().any(|r| {
                 r.stats.cut.is_some()
                     || !r.stats.corrupt_chunks.is_empty()
@@ -250,9 +291,58 @@ fn timed<T>(what: &str, stage: impl FnOnce() -> T) -> T {
     result
 }
 
-/// Calibrates from the laps of `recordings` (one run, at least one).
-pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
-    let Assembled { run, laps } = assemble::assemble(recordings)?;
+/// Calibrates from the laps and the drive of `recordings` (one run, at
+/// least one).
+pub fn combine(mut recordings: Vec<Recording>) -> Result<Calibration> {
+    let drive_options = recordings
+        .first()
+        .map(|r| r.drive_options.clone())
+        .unwrap_or_default();
+    let drives: Vec<DriveData> = recordings
+        .iter_mut()
+        .map(|r| std::mem::take(&mut r.drive))
+        .collect();
+    let Assembled {
+        run,
+        laps,
+        no_umbmark,
+    } = assemble::assemble(recordings)?;
+    let robot = run.robot.clone();
+    let (laps, umbmark) = match no_umbmark {
+        None => {
+            let (laps, calibration) = calibrate_laps(&run, laps)?;
+            (laps, Ok(calibration))
+        }
+        Some(reason) => (Vec::new(), Err(reason)),
+    };
+    let start = umbmark.as_ref().map_or(WheelErrors::NONE, |u| WheelErrors {
+        e_d: u.figures.e_d,
+        e_b: u.figures.e_b,
+        e_s: 1.0,
+    });
+    let drive = timed("drive-wide calibration", || {
+        drive::calibrate(&robot, &drives, start, &drive_options)
+    });
+    let umbmark = match (umbmark, &drive) {
+        (Ok(u), _) => Ok(u),
+        (Err(reason), Ok(_)) => Err(reason.to_string()),
+        (Err(reason), Err(drive)) => {
+            return Err(CalibrateError::Uncalibrated {
+                laps: Box::new(reason),
+                drive: drive.clone(),
+            });
+        }
+    };
+    Ok(Calibration {
+        run,
+        laps,
+        umbmark,
+        drive,
+    })
+}
+
+/// UMBmark and what rests on the laps.
+fn calibrate_laps(run: &Run, laps: Vec<MeasuredLap>) -> Result<(Vec<Lap>, LapCalibration)> {
     let (robot, square_side_m) = (&run.robot, run.square_side_m);
     let umbmark = Umbmark::of(&laps, robot, square_side_m);
     let plan = ReadBackPlan {
@@ -290,16 +380,17 @@ pub fn combine(recordings: Vec<Recording>) -> Result<Calibration> {
             noise,
         })
         .collect();
-    Ok(Calibration {
-        run,
+    Ok((
         laps,
-        figures: umbmark.figures,
-        correction: umbmark.correction,
-        after: after_figures,
-        nonsystematic,
-        wheel_noise,
-        exact,
-    })
+        LapCalibration {
+            figures: umbmark.figures,
+            correction: umbmark.correction,
+            after: after_figures,
+            nonsystematic,
+            wheel_noise,
+            exact,
+        },
+    ))
 }
 
 type SplitReadBack = (

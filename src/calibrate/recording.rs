@@ -14,6 +14,7 @@ use std::{
 
 use super::{
     CalibrateError, CalibrateOptions, Result,
+    drive::{DriveData, DriveOptions},
     spill::{Spill, Spilled},
     truth::{GroundTruthTrack, RestSide},
 };
@@ -114,6 +115,15 @@ pub struct Recording {
     pub laps: Vec<MeasuredLap>,
     /// Stretches skipped, by start time.
     pub skipped: Vec<Skipped>,
+    /// The whole drive (cleaned encoder samples and ground truth) for the
+    /// drive-wide calibration; empty for bump runs. Taken out by
+    /// [`super::combine`].
+    pub drive: DriveData,
+    /// The first ground-truth pose (world frame), where the odometry written
+    /// back starts when there is no lap.
+    pub first_truth: Option<Pose2>,
+    /// How the drive-wide calibration is to cut and judge the drive.
+    pub drive_options: DriveOptions,
 }
 
 /// The parameters of one recording as given: its `umbmark.robot` record,
@@ -187,18 +197,33 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let clean_options = clean_options(&robot, options);
     let mut cleaner = EncoderCleaner::new(clean_options);
     let decode = robot.decode_options(selection.tf_frames.as_ref());
+    let mut drive = DriveData::default();
+    let mut first_truth = None;
     let stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
-        Sample::Pose(pose) => laps.truth.push(pose),
+        Sample::Pose(pose) => {
+            first_truth.get_or_insert(pose.pose_in_world);
+            if !bumps {
+                drive.truth.push(pose);
+            }
+            laps.truth.push(pose);
+        }
         Sample::Encoder(encoder) => {
             for sample in cleaner.push(encoder) {
+                if !bumps {
+                    drive.encoders.push(sample);
+                }
                 laps.push(sample);
             }
         }
     })?;
     let (rest, clean) = cleaner.finish();
     for sample in rest {
+        if !bumps {
+            drive.encoders.push(sample);
+        }
         laps.push(sample);
     }
+    drive.settle();
     let (laps, skipped, rejected_legs_m, truth_duplicates) = laps.finish();
     if options.strict {
         let damage = input::Damage {
@@ -237,6 +262,12 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
         laps,
         skipped,
         rejected_legs_m,
+        drive,
+        first_truth,
+        drive_options: DriveOptions {
+            max_gap_ns: (options.max_ground_truth_gap_s * 1e9) as i64,
+            ..DriveOptions::default()
+        },
     })
 }
 

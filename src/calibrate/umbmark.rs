@@ -318,6 +318,22 @@ pub struct Correction {
 }
 
 impl Correction {
+    /// The correction that makes the odometry a robot with `errors`
+    /// (diameters relative to the nominal one, so they carry `E_s`).
+    pub fn of(
+        robot: &crate::config::RobotParams,
+        errors: &crate::calibrate::exact::WheelErrors,
+    ) -> Self {
+        let (c_l, c_r) = errors.factors();
+        Self {
+            wheelbase_m: errors.e_b * robot.wheelbase_m,
+            left_wheel_diameter_m: c_l * robot.wheel_diameter_m,
+            right_wheel_diameter_m: c_r * robot.wheel_diameter_m,
+            c_l,
+            c_r,
+        }
+    }
+
     /// The correction for `E_d`, `E_b`, keeping the average diameter `D_a`
     /// (the nominal one) fixed (Book 5.13-5.15).
     pub fn from_errors(e_d: f64, e_b: f64, wheelbase_m: f64, wheel_diameter_m: f64) -> Self {

@@ -253,9 +253,10 @@ pub fn write_calibrated(
         .unwrap_or_else(|| "world".to_string());
     let nominal = OdometryParams::nominal(&calibration.run.robot);
     let corrected = calibration.corrected_params();
-    let start = laps
-        .first()
-        .map_or(Pose2::identity(), |(_, l)| l.measured.start_in_world);
+    let start = laps.first().map_or(
+        input.first_truth.unwrap_or_else(Pose2::identity),
+        |(_, l)| l.measured.start_in_world,
+    );
     // A stream in order needs no reorder window: its samples are written
     // right after their messages, in log-time order.
     let in_order = input.clean.reordered
@@ -335,7 +336,12 @@ fn scene_messages<'a>(
 ) -> Vec<Pending<'a>> {
     let nominal = OdometryParams::nominal(&calibration.run.robot);
     let corrected = calibration.corrected_params();
-    let noise = calibration.wheel_noise.as_ref().map(|fit| fit.noise);
+    let noise = calibration
+        .umbmark
+        .as_ref()
+        .ok()
+        .and_then(|u| u.wheel_noise.as_ref())
+        .map(|fit| fit.noise);
     let mut messages: Vec<Pending<'_>> = Vec::new();
     for &(index, lap) in laps {
         let frame_id = frame_id.to_string();
@@ -375,17 +381,16 @@ fn scene_messages<'a>(
     }
     let lap_refs: Vec<_> = laps.iter().map(|(_, l)| *l).collect();
     let last_end = lap_refs.last().map_or(0, |l| l.measured.window.end_time_ns);
-    let centres = encode(&render::centres_entity(
-        calibration,
-        &lap_refs,
-        frame_id,
-        last_end,
-    ));
-    messages.push(Pending {
-        log_time_ns: log_time(last_end),
-        channel: 0,
-        data: Box::new(move || Ok(centres)),
-    });
+    if let Ok(umbmark) = &calibration.umbmark {
+        let centres = encode(&render::centres_entity(
+            umbmark, &lap_refs, frame_id, last_end,
+        ));
+        messages.push(Pending {
+            log_time_ns: log_time(last_end),
+            channel: 0,
+            data: Box::new(move || Ok(centres)),
+        });
+    }
     let message = encode(&render::calibration_message(
         calibration,
         i64::try_from(first_time).unwrap_or(0),

@@ -66,20 +66,42 @@ pub fn parameter_file(
     )
 }
 
-/// `controller.yaml` (UMBmark's correction) and, when the laps give one,
-/// `controller-exact.yaml` (the exact calibration's, E_s included).
+/// `controller.yaml` (the correction applied: UMBmark's, or without laps
+/// the drive-wide calibration's) and `controller-exact.yaml` (the exact
+/// calibration's, E_s included: of the laps when they give one, else of the
+/// drive).
 pub fn parameter_files(calibration: &Calibration, node: &str) -> Vec<(&'static str, String)> {
     let robot = &calibration.run.robot;
-    let (umbmark, exact) = ("controller.yaml", "controller-exact.yaml");
+    let (applied, exact) = ("controller.yaml", "controller-exact.yaml");
+    let applied_from = if calibration.umbmark.is_ok() {
+        "UMBmark"
+    } else {
+        "the drive-wide calibration"
+    };
     let mut files = vec![(
-        umbmark,
-        parameter_file(robot, &calibration.correction, "UMBmark", node, umbmark),
+        applied,
+        parameter_file(
+            robot,
+            &calibration.correction(),
+            applied_from,
+            node,
+            applied,
+        ),
     )];
-    if let Ok(fit) = &calibration.exact {
-        files.push((
-            exact,
-            parameter_file(robot, &fit.correction, "the exact calibration", node, exact),
-        ));
+    let laps_exact = calibration
+        .umbmark
+        .as_ref()
+        .ok()
+        .and_then(|u| u.exact.as_ref().ok())
+        .map(|fit| (fit.correction, "the exact calibration"));
+    let drive = calibration.drive.as_ref().ok().map(|d| {
+        (
+            Correction::of(robot, &d.errors),
+            "the drive-wide calibration",
+        )
+    });
+    if let Some((correction, from)) = laps_exact.or(drive) {
+        files.push((exact, parameter_file(robot, &correction, from, node, exact)));
     }
     files
 }

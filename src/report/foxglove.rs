@@ -16,7 +16,7 @@ use nalgebra::Point2;
 use crate::{
     calibrate::umbmark::Direction,
     calibrate::uncertainty::Ellipse,
-    calibrate::{Calibration, Lap, lap_sets},
+    calibrate::{Calibration, Lap, LapCalibration, lap_sets},
     output::encode::{foxglove_timestamp, timestamp},
     proto,
     report::json::error_kind_label,
@@ -191,12 +191,12 @@ pub fn lap_entity(
 /// gravity of the return positions, drawn from that direction's first lap
 /// start, labelled with the figures.
 pub fn centres_entity(
-    calibration: &Calibration,
+    umbmark: &LapCalibration,
     laps: &[&Lap],
     frame_id: &str,
     time_ns: i64,
 ) -> SceneUpdate {
-    let f = &calibration.figures;
+    let f = &umbmark.figures;
     let mut entity = SceneEntity {
         timestamp: Some(foxglove_timestamp(time_ns)),
         frame_id: frame_id.to_string(),
@@ -230,7 +230,7 @@ pub fn centres_entity(
             format!(
                 "E_max,syst {:.1} mm -> {:.1} mm, E_d {:.6}, E_b {:.6}",
                 f.e_max_syst_m * 1e3,
-                calibration.after.figures.e_max_syst_m * 1e3,
+                umbmark.after.figures.e_max_syst_m * 1e3,
                 f.e_d,
                 f.e_b
             ),
@@ -245,13 +245,50 @@ pub fn centres_entity(
 
 /// The `/umbmark/calibration` message.
 pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Calibration {
-    let f = &calibration.figures;
-    let exact = calibration.exact.as_ref();
-    let fit = exact.ok().map(|e| &e.fit);
-    let noise = calibration.wheel_noise.as_ref();
-    let c = &calibration.correction;
-    proto::Calibration {
+    let umbmark = calibration.umbmark.as_ref().ok();
+    let c = calibration.correction();
+    let robot = &calibration.run.robot;
+    let drive = calibration.drive.as_ref();
+    let message = proto::Calibration {
         timestamp: Some(timestamp(time_ns)),
+        nominal_wheelbase_m: robot.wheelbase_m,
+        nominal_wheel_diameter_m: robot.wheel_diameter_m,
+        wheelbase_m: c.wheelbase_m,
+        left_wheel_diameter_m: c.left_wheel_diameter_m,
+        right_wheel_diameter_m: c.right_wheel_diameter_m,
+        c_l: c.c_l,
+        c_r: c.c_r,
+        square_side_m: calibration.run.square_side_m,
+        umbmark_refused: calibration
+            .umbmark
+            .as_ref()
+            .err()
+            .cloned()
+            .unwrap_or_default(),
+        drive_refused: drive.err().map(ToString::to_string).unwrap_or_default(),
+        drive_e_d: drive.map_or(0.0, |d| d.errors.e_d),
+        drive_e_b: drive.map_or(0.0, |d| d.errors.e_b),
+        drive_e_s: drive.map_or(0.0, |d| d.errors.e_s),
+        drive_e_d_se: drive.map_or(0.0, |d| d.standard_errors.e_d),
+        drive_e_b_se: drive.map_or(0.0, |d| d.standard_errors.e_b),
+        drive_e_s_se: drive.map_or(0.0, |d| d.standard_errors.e_s),
+        drive_holdout_before_m: drive.ok().and_then(|d| d.holdout.before_m).unwrap_or(0.0),
+        drive_holdout_after_m: drive.ok().and_then(|d| d.holdout.after_m).unwrap_or(0.0),
+        ..Default::default()
+    };
+    match umbmark {
+        Some(u) => with_umbmark(message, u),
+        None => message,
+    }
+}
+
+/// The message's UMBmark fields.
+fn with_umbmark(message: proto::Calibration, umbmark: &LapCalibration) -> proto::Calibration {
+    let f = &umbmark.figures;
+    let exact = umbmark.exact.as_ref();
+    let fit = exact.ok().map(|e| &e.fit);
+    let noise = umbmark.wheel_noise.as_ref();
+    proto::Calibration {
         laps_cw: f.cw.runs as u32,
         laps_ccw: f.ccw.runs as u32,
         x_cg_cw_m: f.cw.x_cg_m,
@@ -261,7 +298,7 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         r_cg_cw_m: f.cw.r_cg_m,
         r_cg_ccw_m: f.ccw.r_cg_m,
         e_max_syst_m: f.e_max_syst_m,
-        e_max_syst_after_m: calibration.after.figures.e_max_syst_m,
+        e_max_syst_after_m: umbmark.after.figures.e_max_syst_m,
         alpha_deg: f.alpha_deg,
         beta_deg: f.beta_deg,
         alpha_y_deg: f.alpha_y_deg,
@@ -269,22 +306,11 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         e_d: f.e_d,
         e_b: f.e_b,
         error_type: error_kind_label(f.error_type).to_string(),
-        nominal_wheelbase_m: calibration.run.robot.wheelbase_m,
-        nominal_wheel_diameter_m: calibration.run.robot.wheel_diameter_m,
-        wheelbase_m: c.wheelbase_m,
-        left_wheel_diameter_m: c.left_wheel_diameter_m,
-        right_wheel_diameter_m: c.right_wheel_diameter_m,
-        c_l: c.c_l,
-        c_r: c.c_r,
-        square_side_m: calibration.run.square_side_m,
-        e_theta_nonsys_avrg_rad: calibration
+        e_theta_nonsys_avrg_rad: umbmark
             .nonsystematic
             .map_or(0.0, |n| n.e_theta_nonsys_avrg_rad),
-        bump_runs: calibration.nonsystematic.map_or(0, |n| n.runs as u32),
-        e_max_syst_after_loo_m: calibration
-            .after
-            .leave_one_out
-            .map_or(0.0, |f| f.e_max_syst_m),
+        bump_runs: umbmark.nonsystematic.map_or(0, |n| n.runs as u32),
+        e_max_syst_after_loo_m: umbmark.after.leave_one_out.map_or(0.0, |f| f.e_max_syst_m),
         exact_refused: exact.err().map(ToString::to_string).unwrap_or_default(),
         exact_e_d: fit.map_or(0.0, |f| f.errors.e_d),
         exact_e_b: fit.map_or(0.0, |f| f.errors.e_b),
@@ -296,30 +322,47 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         k_right_m: noise.map_or(0.0, |n| n.noise.k_right_m),
         k_left_m: noise.map_or(0.0, |n| n.noise.k_left_m),
         share_inside_95: noise.map_or(0.0, |n| n.share_inside_95),
+        ..message
     }
 }
 
 /// The `umbmark.calibration` metadata record.
 pub fn calibration_metadata(calibration: &Calibration) -> BTreeMap<String, String> {
-    let f = &calibration.figures;
-    let c = &calibration.correction;
+    let c = calibration.correction();
+    let umbmark = calibration.umbmark.as_ref().ok();
     [
-        ("e_d", f.e_d),
-        ("e_b", f.e_b),
         ("wheelbase_m", c.wheelbase_m),
         ("left_wheel_diameter_m", c.left_wheel_diameter_m),
         ("right_wheel_diameter_m", c.right_wheel_diameter_m),
         ("c_l", c.c_l),
         ("c_r", c.c_r),
-        ("e_max_syst_m", f.e_max_syst_m),
-        ("e_max_syst_after_m", calibration.after.figures.e_max_syst_m),
     ]
     .into_iter()
-    .chain(calibration.exact.as_ref().ok().into_iter().flat_map(|e| {
+    .chain(umbmark.into_iter().flat_map(|u| {
         [
-            ("exact_e_d", e.fit.errors.e_d),
-            ("exact_e_b", e.fit.errors.e_b),
-            ("exact_e_s", e.fit.errors.e_s),
+            ("e_d", u.figures.e_d),
+            ("e_b", u.figures.e_b),
+            ("e_max_syst_m", u.figures.e_max_syst_m),
+            ("e_max_syst_after_m", u.after.figures.e_max_syst_m),
+        ]
+    }))
+    .chain(
+        umbmark
+            .and_then(|u| u.exact.as_ref().ok())
+            .into_iter()
+            .flat_map(|e| {
+                [
+                    ("exact_e_d", e.fit.errors.e_d),
+                    ("exact_e_b", e.fit.errors.e_b),
+                    ("exact_e_s", e.fit.errors.e_s),
+                ]
+            }),
+    )
+    .chain(calibration.drive.as_ref().ok().into_iter().flat_map(|d| {
+        [
+            ("drive_e_d", d.errors.e_d),
+            ("drive_e_b", d.errors.e_b),
+            ("drive_e_s", d.errors.e_s),
         ]
     }))
     .map(|(k, v)| (k.to_string(), v.to_string()))

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use crate::{
+    calibrate::drive::{DriveCalibration, DriveError, Holdout, LeftOut, MotionShares, Robust},
     calibrate::exact::{ExactError, WheelErrors},
     calibrate::figures::HeldOut,
     calibrate::umbmark::{
@@ -21,8 +22,11 @@ use crate::{
 
 /// Version of the report's layout; raised when keys change meaning.
 /// Version 2: warnings and the reasons of skipped stretches are objects
-/// with a `code` and a `message` (they were strings).
-pub const SCHEMA_VERSION: u32 = 2;
+/// with a `code` and a `message` (they were strings). Version 3: `umbmark`,
+/// `after_correction` and `honest` are null for a run without laps
+/// (`umbmark_refused` says why); `correction` is the one applied, from
+/// `correction_from`; `drive` is the drive-wide calibration.
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The report of one run.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,14 +45,23 @@ pub struct Report {
     pub laps: Vec<LapReport>,
     /// Stretches of motion that are not laps.
     pub skipped: Vec<SkippedReport>,
-    /// The UMBmark figures (bump-free laps).
-    pub umbmark: UmbmarkReport,
-    /// The corrected parameters.
+    /// The UMBmark figures (bump-free laps); null without laps in a
+    /// direction.
+    pub umbmark: Option<UmbmarkReport>,
+    /// Why there are no UMBmark figures.
+    #[serde(default)]
+    pub umbmark_refused: Option<String>,
+    /// The corrected parameters applied (to the corrected odometry written
+    /// back, `controller.yaml`, `umbmark correct`).
     pub correction: Correction,
+    /// Where `correction` comes from: `umbmark`, or `drive` for a run
+    /// without laps.
+    #[serde(default = "umbmark_label")]
+    pub correction_from: String,
     /// The same laps dead-reckoned with the corrected parameters.
-    pub after_correction: AfterReport,
+    pub after_correction: Option<AfterReport>,
     /// Out-of-sample figures and whether another round is advised.
-    pub honest: HonestReport,
+    pub honest: Option<HonestReport>,
     /// The extended UMBmark, when there are bump runs.
     pub nonsystematic: Option<Nonsystematic>,
     /// The exact calibration of the whole laps (next to UMBmark's), or why
@@ -59,6 +72,10 @@ pub struct Report {
     /// many laps fell inside their predicted 95% ellipse.
     #[serde(default)]
     pub random_error: Option<NoiseReport>,
+    /// The exact calibration over the whole drive, laps or not, or why the
+    /// drive cannot give one (absent in reports of older versions).
+    #[serde(default)]
+    pub drive: DriveReport,
     /// Things the user should know.
     pub warnings: Vec<Notice>,
 }
@@ -280,6 +297,74 @@ impl ExactReport {
     }
 }
 
+fn umbmark_label() -> String {
+    "umbmark".to_string()
+}
+
+/// The drive-wide calibration. Either `refused` is set, or `errors` and
+/// the rest are (`motion` is also there when the drive was refused for
+/// lack of some kind of motion).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DriveReport {
+    /// Why the drive gives no calibration (no ground truth along it, or
+    /// motion that cannot tell the errors apart, with what to drive).
+    pub refused: Option<String>,
+    /// The fitted errors.
+    pub errors: Option<WheelErrors>,
+    /// Their standard errors, from the fits each made without one block of
+    /// the drive.
+    pub standard_errors: Option<WheelErrors>,
+    /// The corrected parameters of the fit (diameters relative to the
+    /// nominal one, so they carry `E_s`).
+    pub correction: Option<Correction>,
+    /// Held-out RMS position errors per 10 m of travel (`before_m`,
+    /// `after_m`) and per stretch length.
+    pub holdout: Option<Holdout>,
+    /// The kinds of motion in the drive.
+    pub motion: Option<MotionShares>,
+    /// Condition number of the normal equations.
+    pub condition: Option<f64>,
+    /// Blocks in time of the standard errors and the held-out errors.
+    pub blocks: Option<usize>,
+    /// Stretches fitted.
+    pub stretches: Option<usize>,
+    /// RMS of a stretch's residual coordinate at the optimum, m.
+    pub rms_residual_m: Option<f64>,
+    /// What the robust loss down-weighted.
+    pub robust: Option<Robust>,
+    /// Jumps, carrying and gaps of the ground truth, left out.
+    pub left_out: Option<LeftOut>,
+}
+
+impl DriveReport {
+    fn of(drive: &Result<DriveCalibration, DriveError>, robot: &RobotParams) -> Self {
+        match drive {
+            Ok(fit) => Self {
+                refused: None,
+                errors: Some(fit.errors),
+                standard_errors: Some(fit.standard_errors),
+                correction: Some(Correction::of(robot, &fit.errors)),
+                holdout: Some(fit.holdout.clone()),
+                motion: Some(fit.motion),
+                condition: Some(fit.condition),
+                blocks: Some(fit.blocks),
+                stretches: Some(fit.stretches),
+                rms_residual_m: Some(fit.rms_residual_m),
+                robust: Some(fit.robust),
+                left_out: Some(fit.left_out.clone()),
+            },
+            Err(reason) => Self {
+                refused: Some(reason.to_string()),
+                motion: match reason {
+                    DriveError::Unobservable { motion, .. } => Some(*motion),
+                    _ => None,
+                },
+                ..Self::default()
+            },
+        }
+    }
+}
+
 /// The random error of the odometry.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NoiseReport {
@@ -379,7 +464,7 @@ fn robot_report(robot: &RobotParams, square_side_m: f64, estimated: bool) -> Rob
 impl Report {
     /// The report of a calibration.
     pub fn new(calibration: &Calibration) -> Self {
-        let f = &calibration.figures;
+        let umbmark = calibration.umbmark.as_ref().ok();
         Self {
             schema_version: SCHEMA_VERSION,
             input: calibration
@@ -429,41 +514,60 @@ impl Report {
                 .iter()
                 .map(SkippedReport::of)
                 .collect(),
-            umbmark: UmbmarkReport {
-                cw: f.cw,
-                ccw: f.ccw,
-                e_max_syst_m: f.e_max_syst_m,
-                alpha_deg: f.alpha_deg,
-                beta_deg: f.beta_deg,
-                alpha_y_deg: f.alpha_y_deg,
-                beta_y_deg: f.beta_y_deg,
-                radius_m: f.radius_m,
-                e_d: f.e_d,
-                e_b: f.e_b,
-                error_type: f.error_type,
-                rotations: f.rotations,
-            },
-            correction: calibration.correction,
-            after_correction: AfterReport {
-                e_max_syst_m: calibration.after.figures.e_max_syst_m,
-                cw: calibration.after.figures.cw,
-                ccw: calibration.after.figures.ccw,
-            },
-            honest: HonestReport {
-                held_out: calibration.after.held_out,
-                e_max_syst_after_loo_m: calibration.after.leave_one_out.map(|f| f.e_max_syst_m),
-                cw: calibration.after.scatter.cw,
-                ccw: calibration.after.scatter.ccw,
-                another_round_advised: calibration.after.another_round,
-            },
-            nonsystematic: calibration.nonsystematic,
-            exact: ExactReport::of(&calibration.exact),
-            random_error: calibration.wheel_noise.as_ref().map(|fit| NoiseReport {
-                k_right_m: fit.noise.k_right_m,
-                k_left_m: fit.noise.k_left_m,
-                laps: fit.laps,
-                share_inside_95: fit.share_inside_95,
+            umbmark: umbmark.map(|u| {
+                let f = &u.figures;
+                UmbmarkReport {
+                    cw: f.cw,
+                    ccw: f.ccw,
+                    e_max_syst_m: f.e_max_syst_m,
+                    alpha_deg: f.alpha_deg,
+                    beta_deg: f.beta_deg,
+                    alpha_y_deg: f.alpha_y_deg,
+                    beta_y_deg: f.beta_y_deg,
+                    radius_m: f.radius_m,
+                    e_d: f.e_d,
+                    e_b: f.e_b,
+                    error_type: f.error_type,
+                    rotations: f.rotations,
+                }
             }),
+            umbmark_refused: calibration.umbmark.as_ref().err().cloned(),
+            correction: calibration.correction(),
+            correction_from: if umbmark.is_some() {
+                "umbmark"
+            } else {
+                "drive"
+            }
+            .to_string(),
+            after_correction: umbmark.map(|u| AfterReport {
+                e_max_syst_m: u.after.figures.e_max_syst_m,
+                cw: u.after.figures.cw,
+                ccw: u.after.figures.ccw,
+            }),
+            honest: umbmark.map(|u| HonestReport {
+                held_out: u.after.held_out,
+                e_max_syst_after_loo_m: u.after.leave_one_out.map(|f| f.e_max_syst_m),
+                cw: u.after.scatter.cw,
+                ccw: u.after.scatter.ccw,
+                another_round_advised: u.after.another_round,
+            }),
+            nonsystematic: umbmark.and_then(|u| u.nonsystematic),
+            exact: match umbmark {
+                Some(u) => ExactReport::of(&u.exact),
+                None => ExactReport {
+                    refused: Some("no laps: see the drive-wide calibration".to_string()),
+                    ..ExactReport::default()
+                },
+            },
+            random_error: umbmark
+                .and_then(|u| u.wheel_noise.as_ref())
+                .map(|fit| NoiseReport {
+                    k_right_m: fit.noise.k_right_m,
+                    k_left_m: fit.noise.k_left_m,
+                    laps: fit.laps,
+                    share_inside_95: fit.share_inside_95,
+                }),
+            drive: DriveReport::of(&calibration.drive, &calibration.run.robot),
             warnings: calibration
                 .run
                 .warnings

@@ -1,13 +1,14 @@
 //! `report.md`: the report of one run for people — laps and their return
 //! errors, centres of gravity, alpha/beta, E_d, E_b, the error type, the
-//! corrections, before and after.
+//! corrections, before and after; the exact and the drive-wide calibration.
 //!
 //! In: a [`Report`]. Out: Markdown text.
 
 use std::io::{self, Write};
 
-use super::json::{Report, error_kind_label};
+use super::json::{AfterReport, HonestReport, Report, UmbmarkReport, error_kind_label};
 use crate::{
+    calibrate::drive::MotionShares,
     calibrate::umbmark::{Direction, DirectionFigures},
     calibrate::uncertainty::{Ellipse, LapSpread},
 };
@@ -23,12 +24,167 @@ fn deg(rad: f64) -> String {
 /// Writes the Markdown report of a run named `name`.
 pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
     header(report, name, out)?;
-    result(report, out)?;
-    exact(report, out)?;
-    random_error(report, out)?;
-    centres(report, out)?;
+    match (&report.umbmark, &report.after_correction, &report.honest) {
+        (Some(u), Some(after), Some(honest)) => {
+            let umbmark = Umbmark { u, after, honest };
+            result(report, &umbmark, out)?;
+            exact(report, &umbmark, out)?;
+            drive(report, out)?;
+            random_error(report, out)?;
+            centres(&umbmark, out)?;
+        }
+        _ => {
+            no_umbmark(report, out)?;
+            drive(report, out)?;
+        }
+    }
     laps(report, out)?;
     Ok(())
+}
+
+/// The UMBmark parts of a report that has them.
+struct Umbmark<'a> {
+    u: &'a UmbmarkReport,
+    after: &'a AfterReport,
+    honest: &'a HonestReport,
+}
+
+/// The parameters before and after the correction applied.
+fn parameter_rows(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    let c = &report.correction;
+    let r = &report.robot;
+    writeln!(
+        out,
+        "| wheelbase (mm) | {:.2} | {:.2} |",
+        r.wheelbase_m * 1e3,
+        c.wheelbase_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "| left wheel diameter (mm) | {:.3} | {:.3} |",
+        r.wheel_diameter_m * 1e3,
+        c.left_wheel_diameter_m * 1e3
+    )?;
+    writeln!(
+        out,
+        "| right wheel diameter (mm) | {:.3} | {:.3} |",
+        r.wheel_diameter_m * 1e3,
+        c.right_wheel_diameter_m * 1e3
+    )?;
+    writeln!(out, "| c_L, c_R | 1, 1 | {:.6}, {:.6} |\n", c.c_l, c.c_r)
+}
+
+/// A run without UMBmark: why, and the drive-wide correction.
+fn no_umbmark(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "## Result\n")?;
+    writeln!(
+        out,
+        "No UMBmark: {}. The correction is the drive-wide calibration's.\n",
+        report.umbmark_refused.as_deref().unwrap_or("no laps")
+    )?;
+    writeln!(out, "| | nominal | corrected |")?;
+    writeln!(out, "|---|---:|---:|")?;
+    parameter_rows(report, out)
+}
+
+/// The exact calibration over the whole drive.
+fn drive(report: &Report, out: &mut impl Write) -> io::Result<()> {
+    let d = &report.drive;
+    writeln!(out, "## Drive-wide calibration\n")?;
+    let (Some(e), Some(se), Some(holdout)) = (d.errors, d.standard_errors, &d.holdout) else {
+        writeln!(out, "None: {}.\n", d.refused.as_deref().unwrap_or("no fit"))?;
+        if let Some(m) = &d.motion {
+            motion(m, out)?;
+        }
+        return Ok(());
+    };
+    writeln!(
+        out,
+        "Relative motions over stretches of the whole drive against the ground truth, \
+         Huber-weighted; standard errors from {} blocks of the drive in time, each left out in turn; \
+         condition number {:.1}.\n",
+        d.blocks.unwrap_or(0),
+        d.condition.unwrap_or(f64::NAN)
+    )?;
+    writeln!(out, "| | drive-wide | standard error |")?;
+    writeln!(out, "|---|---:|---:|")?;
+    writeln!(out, "| E_d | {:.6} | {:.1e} |", e.e_d, se.e_d)?;
+    writeln!(out, "| E_b | {:.6} | {:.1e} |", e.e_b, se.e_b)?;
+    writeln!(out, "| E_s | {:.6} | {:.1e} |", e.e_s, se.e_s)?;
+    if let Some(c) = &d.correction {
+        writeln!(out, "| wheelbase (mm) | {:.2} | |", c.wheelbase_m * 1e3)?;
+        writeln!(
+            out,
+            "| D_L, D_R (mm) | {:.3}, {:.3} | |",
+            c.left_wheel_diameter_m * 1e3,
+            c.right_wheel_diameter_m * 1e3
+        )?;
+    }
+    writeln!(out)?;
+    if holdout.by_length.is_empty() {
+        writeln!(out, "No held-out stretch: the blocks are too short.\n")?;
+    } else {
+        writeln!(
+            out,
+            "Held out: each block of the drive dead-reckoned with the fit made without it.\n"
+        )?;
+        writeln!(
+            out,
+            "| stretch length (m) | stretches | RMS position error, nominal (mm) | fitted (mm) |"
+        )?;
+        writeln!(out, "|---:|---:|---:|---:|")?;
+        for row in &holdout.by_length {
+            writeln!(
+                out,
+                "| {} | {} | {} | {} |",
+                row.length_m,
+                row.stretches,
+                mm(row.before_m),
+                mm(row.after_m)
+            )?;
+        }
+        writeln!(out)?;
+    }
+    if let Some(m) = &d.motion {
+        motion(m, out)?;
+    }
+    if let (Some(robust), Some(stretches)) = (&d.robust, d.stretches) {
+        writeln!(
+            out,
+            "{stretches} stretches; {} down-weighted by the robust loss (residual above {} mm; {:.1}% of the weight).",
+            robust.down_weighted,
+            mm(robust.threshold_m),
+            robust.weight_lost * 100.0
+        )?;
+    }
+    if let Some(left) = &d.left_out {
+        writeln!(
+            out,
+            "Left out: {} jumps of the ground truth, {} times carried, {} gaps; {:.2} m of wheel travel.\n",
+            left.jumps.len(),
+            left.carried.len(),
+            left.gaps.len(),
+            left.travel_m
+        )?;
+    }
+    Ok(())
+}
+
+/// The kinds of motion of a drive.
+fn motion(m: &MotionShares, out: &mut impl Write) -> io::Result<()> {
+    writeln!(
+        out,
+        "Motion: {:.1} m of wheel travel; {:.1} m straight ({:.1} m in reverse), {:.1} m along arcs; \
+         turned left {:.0} deg ({:.0} on the spot), right {:.0} deg ({:.0} on the spot).\n",
+        m.travel_m,
+        m.straight_m,
+        m.reverse_m,
+        m.arc_m,
+        m.left_rad().to_degrees(),
+        m.spot_left_rad.to_degrees(),
+        m.right_rad().to_degrees(),
+        m.spot_right_rad.to_degrees()
+    )
 }
 
 /// The title, the inputs and the robot.
@@ -75,10 +231,8 @@ fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
 }
 
 /// The headline figures before and after correction.
-fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
-    let u = &report.umbmark;
-    let c = &report.correction;
-    let r = &report.robot;
+fn result(report: &Report, umbmark: &Umbmark, out: &mut impl Write) -> io::Result<()> {
+    let Umbmark { u, after, honest } = umbmark;
     writeln!(out, "## Result\n")?;
     writeln!(out, "| | before | after correction |")?;
     writeln!(out, "|---|---:|---:|")?;
@@ -86,9 +240,9 @@ fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
         out,
         "| E_max,syst (mm) | {} | {} |",
         mm(u.e_max_syst_m),
-        mm(report.after_correction.e_max_syst_m)
+        mm(after.e_max_syst_m)
     )?;
-    if let Some(held) = report.honest.held_out {
+    if let Some(held) = honest.held_out {
         writeln!(
             out,
             "| a held-out lap's return from its start, mean (mm; each lap corrected without itself; random floor {}) | {} | {} |",
@@ -97,32 +251,14 @@ fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
             mm(held.after_m)
         )?;
     }
-    if let Some(loo) = report.honest.e_max_syst_after_loo_m {
+    if let Some(loo) = honest.e_max_syst_after_loo_m {
         writeln!(
             out,
             "| E_max,syst, each lap corrected without itself (mm; the in-sample figure to first order) | | {} |",
             mm(loo)
         )?;
     }
-    writeln!(
-        out,
-        "| wheelbase (mm) | {:.2} | {:.2} |",
-        r.wheelbase_m * 1e3,
-        c.wheelbase_m * 1e3
-    )?;
-    writeln!(
-        out,
-        "| left wheel diameter (mm) | {:.3} | {:.3} |",
-        r.wheel_diameter_m * 1e3,
-        c.left_wheel_diameter_m * 1e3
-    )?;
-    writeln!(
-        out,
-        "| right wheel diameter (mm) | {:.3} | {:.3} |",
-        r.wheel_diameter_m * 1e3,
-        c.right_wheel_diameter_m * 1e3
-    )?;
-    writeln!(out, "| c_L, c_R | 1, 1 | {:.6}, {:.6} |\n", c.c_l, c.c_r)?;
+    parameter_rows(report, out)?;
     writeln!(
         out,
         "E_d = {:.6}, E_b = {:.6}; error type {} (total rotation cw {:.3} deg, ccw {:.3} deg).\n",
@@ -144,11 +280,9 @@ fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
         "| beta (deg) | {:.4} | {:.4} |",
         u.beta_deg, u.beta_y_deg
     )?;
-    if let (Some(cw), Some(ccw), Some(again)) = (
-        &report.honest.cw,
-        &report.honest.ccw,
-        report.honest.another_round_advised,
-    ) {
+    if let (Some(cw), Some(ccw), Some(again)) =
+        (&honest.cw, &honest.ccw, honest.another_round_advised)
+    {
         writeln!(
             out,
             "Standard error of the mean return position after correction: cw {} mm, ccw {} mm; {}.\n",
@@ -177,8 +311,8 @@ fn result(report: &Report, out: &mut impl Write) -> io::Result<()> {
 }
 
 /// The exact calibration next to UMBmark's.
-fn exact(report: &Report, out: &mut impl Write) -> io::Result<()> {
-    let u = &report.umbmark;
+fn exact(report: &Report, umbmark: &Umbmark, out: &mut impl Write) -> io::Result<()> {
+    let Umbmark { u, after, honest } = umbmark;
     writeln!(out, "## Exact calibration\n")?;
     let x = &report.exact;
     match (&x.refused, x.errors, x.standard_errors, x.correction) {
@@ -218,25 +352,19 @@ fn exact(report: &Report, out: &mut impl Write) -> io::Result<()> {
             writeln!(
                 out,
                 "| E_max,syst after (mm) | {} | {} | |",
-                mm(report.after_correction.e_max_syst_m),
+                mm(after.e_max_syst_m),
                 x.e_max_syst_after_m.map_or_else(String::new, mm)
             )?;
             writeln!(
                 out,
                 "| a held-out lap's return from its start, mean (mm) | {} | {} | |",
-                report
-                    .honest
-                    .held_out
-                    .map_or_else(String::new, |h| mm(h.after_m)),
+                honest.held_out.map_or_else(String::new, |h| mm(h.after_m)),
                 x.held_out.map_or_else(String::new, |h| mm(h.after_m))
             )?;
             writeln!(
                 out,
                 "| E_max,syst after, leave-one-out (mm) | {} | {} | |\n",
-                report
-                    .honest
-                    .e_max_syst_after_loo_m
-                    .map_or_else(String::new, mm),
+                honest.e_max_syst_after_loo_m.map_or_else(String::new, mm),
                 x.e_max_syst_after_loo_m.map_or_else(String::new, mm)
             )?;
         }
@@ -264,8 +392,8 @@ fn random_error(report: &Report, out: &mut impl Write) -> io::Result<()> {
 }
 
 /// Each direction's centre of gravity before and after correction.
-fn centres(report: &Report, out: &mut impl Write) -> io::Result<()> {
-    let u = &report.umbmark;
+fn centres(umbmark: &Umbmark, out: &mut impl Write) -> io::Result<()> {
+    let Umbmark { u, after, .. } = umbmark;
     writeln!(out, "## Centres of gravity\n")?;
     writeln!(
         out,
@@ -285,16 +413,8 @@ fn centres(report: &Report, out: &mut impl Write) -> io::Result<()> {
             mm(after.r_cg_m)
         )
     };
-    writeln!(
-        out,
-        "{}",
-        row(Direction::Cw, &u.cw, &report.after_correction.cw)
-    )?;
-    writeln!(
-        out,
-        "{}\n",
-        row(Direction::Ccw, &u.ccw, &report.after_correction.ccw)
-    )?;
+    writeln!(out, "{}", row(Direction::Cw, &u.cw, &after.cw))?;
+    writeln!(out, "{}\n", row(Direction::Ccw, &u.ccw, &after.ccw))?;
     Ok(())
 }
 

@@ -15,12 +15,10 @@ pub mod plots;
 
 use std::io::{self, Write};
 
-use crate::calibrate::Calibration;
+use crate::calibrate::{Calibration, LapCalibration};
 
 /// Writes the short human summary of a run.
 pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()> {
-    let f = &calibration.figures;
-    let c = &calibration.correction;
     let count = |direction, bumps: bool| calibration.laps_in(direction, bumps);
     use crate::calibrate::umbmark::Direction::{Ccw, Cw};
     let inputs: Vec<String> = calibration
@@ -30,17 +28,70 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         .map(|i| i.input.path.display().to_string())
         .collect();
     writeln!(out, "{}", inputs.join(", "))?;
+    match &calibration.umbmark {
+        Ok(umbmark) => {
+            writeln!(
+                out,
+                "  laps: {} cw, {} ccw{}; {} skipped",
+                count(Cw, false),
+                count(Ccw, false),
+                match count(Cw, true) + count(Ccw, true) {
+                    0 => String::new(),
+                    n => format!(", {n} bump runs"),
+                },
+                calibration.run.skipped.len()
+            )?;
+            umbmark_summary(umbmark, out)?;
+        }
+        Err(reason) => writeln!(out, "  UMBmark: none, {reason}")?,
+    }
+    match &calibration.drive {
+        Ok(drive) => {
+            let (e, se) = (&drive.errors, &drive.standard_errors);
+            writeln!(
+                out,
+                "  drive-wide: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6} over {} stretches ({:.0} m){}",
+                e.e_d,
+                se.e_d,
+                e.e_b,
+                se.e_b,
+                e.e_s,
+                se.e_s,
+                drive.stretches,
+                drive.motion.travel_m,
+                match (drive.holdout.before_m, drive.holdout.after_m) {
+                    (Some(before), Some(after)) => format!(
+                        "; held out, RMS error per 10 m {:.1} mm -> {:.1} mm",
+                        before * 1e3,
+                        after * 1e3
+                    ),
+                    _ => String::new(),
+                }
+            )?;
+        }
+        Err(reason) => writeln!(out, "  drive-wide: none, {reason}")?,
+    }
+    let c = calibration.correction();
     writeln!(
         out,
-        "  laps: {} cw, {} ccw{}; {} skipped",
-        count(Cw, false),
-        count(Ccw, false),
-        match count(Cw, true) + count(Ccw, true) {
-            0 => String::new(),
-            n => format!(", {n} bump runs"),
+        "  corrected{}: wheelbase {:.2} mm, D_L {:.3} mm, D_R {:.3} mm (c_L {:.6}, c_R {:.6})",
+        if calibration.umbmark.is_ok() {
+            ""
+        } else {
+            " (drive-wide)"
         },
-        calibration.run.skipped.len()
+        c.wheelbase_m * 1e3,
+        c.left_wheel_diameter_m * 1e3,
+        c.right_wheel_diameter_m * 1e3,
+        c.c_l,
+        c.c_r
     )?;
+    Ok(())
+}
+
+/// The UMBmark lines of the summary.
+fn umbmark_summary(umbmark: &LapCalibration, out: &mut impl Write) -> io::Result<()> {
+    let f = &umbmark.figures;
     writeln!(
         out,
         "  centres of gravity: cw ({:+.1}, {:+.1}) mm, ccw ({:+.1}, {:+.1}) mm",
@@ -53,9 +104,9 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         out,
         "  E_max,syst {:.1} mm -> {:.1} mm after correction",
         f.e_max_syst_m * 1e3,
-        calibration.after.figures.e_max_syst_m * 1e3
+        umbmark.after.figures.e_max_syst_m * 1e3
     )?;
-    if let Some(held) = calibration.after.held_out {
+    if let Some(held) = umbmark.after.held_out {
         writeln!(
             out,
             "  a held-out lap returns {:.1} mm from its start -> {:.1} mm with the correction fitted without it (random floor {:.1} mm)",
@@ -73,16 +124,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         f.e_b,
         json::error_kind_label(f.error_type)
     )?;
-    writeln!(
-        out,
-        "  corrected: wheelbase {:.2} mm, D_L {:.3} mm, D_R {:.3} mm (c_L {:.6}, c_R {:.6})",
-        c.wheelbase_m * 1e3,
-        c.left_wheel_diameter_m * 1e3,
-        c.right_wheel_diameter_m * 1e3,
-        c.c_l,
-        c.c_r
-    )?;
-    if let Some(n) = &calibration.nonsystematic {
+    if let Some(n) = &umbmark.nonsystematic {
         writeln!(
             out,
             "  E_theta,nonsys,avrg {:.3} deg over {} bump runs",
@@ -90,7 +132,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
             n.runs
         )?;
     }
-    match &calibration.exact {
+    match &umbmark.exact {
         Ok(exact) => {
             let (e, se) = (&exact.fit.errors, &exact.fit.standard_errors);
             writeln!(
@@ -108,7 +150,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         }
         Err(reason) => writeln!(out, "  exact: none, {reason}")?,
     }
-    if let Some(fit) = &calibration.wheel_noise {
+    if let Some(fit) = &umbmark.wheel_noise {
         writeln!(
             out,
             "  wheel noise: k_r {:.3e} m, k_l {:.3e} m; {:.0}% of {} laps inside their 95% ellipse",
@@ -125,7 +167,12 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
 /// stderr): the stretches that are not laps, and the warnings.
 pub fn diagnostics(calibration: &Calibration) -> Vec<String> {
     let mut lines = Vec::new();
-    if let Some(first) = calibration.run.skipped.first() {
+    if let Some(first) = calibration
+        .run
+        .skipped
+        .first()
+        .filter(|_| calibration.umbmark.is_ok())
+    {
         let n = calibration.run.skipped.len();
         lines.push(format!(
             "{n} {} of motion skipped as not laps (listed in report.md), the first: {}",

@@ -2,7 +2,9 @@
 //! `<text>`, so no font files are needed to make them):
 //! `return-errors.svg`, the return positions of the cw and ccw runs before
 //! and after correction with their centres of gravity (Borenstein & Feng's
-//! Fig. 5.10) and each lap's predicted 95% ellipse, and `paths.svg`, the true, raw and corrected paths.
+//! Fig. 5.10) and each lap's predicted 95% ellipse, `paths.svg`, the true,
+//! raw and corrected paths, and `drive-errors.svg`, the drive-wide
+//! calibration's held-out error against the distance travelled.
 //!
 //! In: a [`Report`] and the laps' paths. Out: SVG text.
 
@@ -98,8 +100,20 @@ fn figure(
 }
 
 /// The return positions of every bump-free lap before and after correction,
-/// in mm, with the centres of gravity.
-pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
+/// in mm, with the centres of gravity; none for a report without UMBmark.
+pub fn return_errors_svg(report: &Report, title: &str) -> Option<PlotResult<String>> {
+    let (Some(u), Some(a)) = (&report.umbmark, &report.after_correction) else {
+        return None;
+    };
+    Some(return_errors(report, u, a, title))
+}
+
+fn return_errors(
+    report: &Report,
+    u: &crate::report::json::UmbmarkReport,
+    a: &crate::report::json::AfterReport,
+    title: &str,
+) -> PlotResult<String> {
     let laps: Vec<_> = report.laps.iter().filter(|l| !l.bumps).collect();
     let mm = |e: &crate::calibrate::umbmark::ReturnError| (e.x_m * 1e3, e.y_m * 1e3);
     let positions = |d: Direction, after: bool| -> Vec<(f64, f64)> {
@@ -114,7 +128,6 @@ pub fn return_errors_svg(report: &Report, title: &str) -> PlotResult<String> {
             })
             .collect()
     };
-    let (u, a) = (&report.umbmark, &report.after_correction);
     let centre = |f: &crate::calibrate::umbmark::DirectionFigures| (f.x_cg_m * 1e3, f.y_cg_m * 1e3);
     let series = [
         ("cw, before", positions(Direction::Cw, false), CW, true),
@@ -249,6 +262,53 @@ fn draw_ellipses(
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], style));
     }
     Ok(())
+}
+
+/// The drive-wide calibration's held-out RMS position error against the
+/// distance travelled, with the nominal and with the fitted parameters;
+/// none when the drive gives no held-out stretch.
+pub fn drive_errors_svg(report: &Report, title: &str) -> Option<PlotResult<String>> {
+    let rows = &report.drive.holdout.as_ref()?.by_length;
+    if rows.is_empty() {
+        return None;
+    }
+    let before: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| (r.length_m, r.before_m * 1e3))
+        .collect();
+    let after: Vec<(f64, f64)> = rows.iter().map(|r| (r.length_m, r.after_m * 1e3)).collect();
+    let x_max = rows.iter().map(|r| r.length_m).fold(0.0, f64::max) * 1.05;
+    let y_max = before.iter().chain(&after).map(|p| p.1).fold(1.0, f64::max) * 1.1;
+    Some(figure(
+        title,
+        (0.0..x_max, 0.0..y_max),
+        (
+            "distance travelled (m), held-out stretches",
+            "RMS position error (mm)",
+        ),
+        SeriesLabelPosition::UpperLeft,
+        |chart| {
+            for (points, color, label) in [
+                (&before, RAW, "nominal parameters"),
+                (&after, CORRECTED, "fitted without the stretch's block"),
+            ] {
+                chart
+                    .draw_series(LineSeries::new(
+                        points.iter().copied(),
+                        color.stroke_width(2),
+                    ))
+                    .map_err(err)?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2))
+                    });
+                chart
+                    .draw_series(points.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                    .map_err(err)?;
+            }
+            Ok(())
+        },
+    ))
 }
 
 /// The true, raw and corrected paths of the laps, each in its start frame.

@@ -444,7 +444,8 @@ impl Builder<'_> {
 
     /// A uniform random number in `[low, high)`.
     fn uniform(&mut self, low: f64, high: f64) -> f64 {
-        low + (high - low) * Distribution::<f64>::sample(&rand_distr::StandardUniform, &mut self.rng)
+        low + (high - low)
+            * Distribution::<f64>::sample(&rand_distr::StandardUniform, &mut self.rng)
     }
 
     /// `drive_s` of ordinary driving: random straights (one in ten in
@@ -473,7 +474,11 @@ impl Builder<'_> {
                 self.rest(0.5);
             }
             let kind = self.uniform(0.0, 1.0);
-            let sign = if self.uniform(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
+            let sign = if self.uniform(0.0, 1.0) < 0.5 {
+                -1.0
+            } else {
+                1.0
+            };
             if kind < 0.3 {
                 let length = self.uniform(0.5, 3.0);
                 let length = if kind < 0.03 { -length } else { length };
@@ -583,8 +588,7 @@ pub fn simulate(config: &SimConfig) -> Result<Simulation, SimError> {
         pieces, mut rng, ..
     } = builder;
 
-    let (encoders, mut ground_truth) =
-        sample(config, &pieces, end_ns, truth.wheelbase_m, &mut rng);
+    let (encoders, mut ground_truth) = sample(config, &pieces, end_ns, truth.wheelbase_m, &mut rng);
     events.apply(&mut ground_truth);
 
     Ok(Simulation {

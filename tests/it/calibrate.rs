@@ -2,6 +2,7 @@
 //! laps, return errors and UMBmark figures out.
 
 use crate::common;
+use crate::common::WithLaps;
 use approx::assert_abs_diff_eq;
 use umbmark::{
     calibrate::umbmark::Direction,
@@ -23,7 +24,7 @@ fn directions(calibration: &umbmark::calibrate::Calibration) -> Vec<Direction> {
 #[test]
 fn clean_fixture_matches_the_first_test_vector() {
     let calibration = common::calibrate(&common::fixture("umbmark-clean.mcap"));
-    let f = &calibration.figures;
+    let f = &calibration.u().figures;
     assert_eq!((f.cw.runs, f.ccw.runs), (5, 5));
     for (got, expected) in [
         (f.cw.x_cg_m, -0.209948),
@@ -43,8 +44,8 @@ fn clean_fixture_matches_the_first_test_vector() {
 #[test]
 fn correction_shrinks_the_systematic_error_tenfold() {
     let calibration = common::calibrate(&common::fixture("umbmark-clean.mcap"));
-    let before = calibration.figures.e_max_syst_m;
-    let after = calibration.after.figures.e_max_syst_m;
+    let before = calibration.u().figures.e_max_syst_m;
+    let after = calibration.u().after.figures.e_max_syst_m;
     assert!(after * 10.0 <= before, "before {before} m, after {after} m");
     assert!(
         calibration.run.warnings.is_empty(),
@@ -133,13 +134,13 @@ fn results_do_not_depend_on_the_world_frame() {
         );
     }
     assert_abs_diff_eq!(
-        reference.figures.e_d,
-        calibration.figures.e_d,
+        reference.u().figures.e_d,
+        calibration.u().figures.e_d,
         epsilon = 1e-12
     );
     assert_abs_diff_eq!(
-        reference.figures.e_b,
-        calibration.figures.e_b,
+        reference.u().figures.e_b,
+        calibration.u().figures.e_b,
         epsilon = 1e-12
     );
 }
@@ -245,8 +246,8 @@ fn bump_runs_give_the_nonsystematic_figure_and_stay_out_of_the_systematic_one() 
     ];
     let with_bumps = calibrate(&inputs, &CalibrateOptions::default()).unwrap();
     let without = common::calibrate(&common::fixture("umbmark-noisy.mcap"));
-    assert_eq!(with_bumps.figures, without.figures);
-    let nonsys = with_bumps.nonsystematic.expect("bump runs present");
+    assert_eq!(with_bumps.u().figures, without.u().figures);
+    let nonsys = with_bumps.u().nonsystematic.expect("bump runs present");
     assert_eq!(nonsys.runs, 10);
     // Ten 2 mm bumps under one wheel on b = 0.34 m turn the robot by about
     // 10 * 0.002 / 0.34 rad in each direction.
@@ -255,7 +256,7 @@ fn bump_runs_give_the_nonsystematic_figure_and_stay_out_of_the_systematic_one() 
         (nonsys.e_theta_nonsys_avrg_rad - expected).abs() < 0.25 * expected,
         "{nonsys:?} vs {expected}"
     );
-    assert!(without.nonsystematic.is_none());
+    assert!(without.u().nonsystematic.is_none());
 }
 
 #[test]

@@ -17,7 +17,7 @@ fn calibrate_writes_the_report_with_the_documented_keys() {
         &std::fs::read(out.path().join("umbmark-noisy/report.json")).unwrap(),
     )
     .unwrap();
-    assert_eq!(report["schema_version"], 2);
+    assert_eq!(report["schema_version"], 3);
     for key in [
         "input",
         "robot",
@@ -27,9 +27,19 @@ fn calibrate_writes_the_report_with_the_documented_keys() {
         "correction",
         "after_correction",
         "nonsystematic",
+        "drive",
     ] {
         assert!(report.get(key).is_some(), "missing {key}");
     }
+    assert_eq!(report["correction_from"], "umbmark");
+    // The square test is a drive too: its drive-wide calibration.
+    for key in ["e_d", "e_b", "e_s"] {
+        assert!(
+            report["drive"]["errors"][key].is_number(),
+            "drive.errors.{key}"
+        );
+    }
+    assert!(report["drive"]["holdout"]["after_m"].is_number());
     for key in [
         "wheelbase_m",
         "wheel_diameter_m",

@@ -123,7 +123,7 @@ pub fn assert_agrees(calibration: &Calibration, expected: &serde_json::Value, na
             &what("eps_theta"),
         );
     }
-    let (f, u) = (&calibration.figures, &expected["umbmark"]);
+    let (f, u) = (&calibration.u().figures, &expected["umbmark"]);
     close(f.e_d, number(&u["e_d"]), "E_d");
     close(f.e_b, number(&u["e_b"]), "E_b");
     close(f.alpha_deg, number(&u["alpha_deg"]), "alpha");
@@ -145,4 +145,18 @@ pub fn calibrate_into(input: &Path, out: &Path) -> Output {
 /// Asserts the exit code of a run of the binary, showing its stderr if not.
 pub fn assert_exit(output: &Output, code: i32) {
     assert_eq!(output.status.code(), Some(code), "{}", text(&output.stderr));
+}
+
+/// UMBmark's part of a calibration the test knows has laps both ways.
+pub trait WithLaps {
+    /// The laps' calibration.
+    fn u(&self) -> &umbmark::calibrate::LapCalibration;
+}
+
+impl WithLaps for Calibration {
+    fn u(&self) -> &umbmark::calibrate::LapCalibration {
+        self.umbmark
+            .as_ref()
+            .expect("the run has laps in both directions")
+    }
 }

@@ -2,6 +2,7 @@
 //! simulated recordings whose true errors are known.
 
 use crate::common;
+use crate::common::WithLaps;
 use umbmark::{calibrate::figures_with, simulate::SimConfig};
 
 /// Noise-free laps: E_d - 1, E_b - 1 and E_s - 1 each within 1% of the
@@ -18,7 +19,7 @@ fn noise_free_recordings_give_the_true_errors() {
     };
     let (_, path) = common::simulated(dir.path(), "noise-free.mcap", &config);
     let calibration = common::calibrate(&path);
-    let exact = calibration.exact.as_ref().expect("an exact fit");
+    let exact = calibration.u().exact.as_ref().expect("an exact fit");
     let e = exact.fit.errors;
     for (name, fitted, truth) in [
         ("E_d", e.e_d, config.e_d),
@@ -63,7 +64,7 @@ fn out_of_sample_the_exact_calibration_is_no_worse_than_umbmark() {
             common::calibrate(&path)
         };
         let (fitted, judged) = (run(2 * pair + 1), run(2 * pair + 2));
-        let exact = fitted.exact.as_ref().expect("an exact fit");
+        let exact = fitted.u().exact.as_ref().expect("an exact fit");
         umbmark_m += figures_with(&judged, fitted.corrected_params())
             .unwrap()
             .e_max_syst_m;

@@ -6,6 +6,7 @@
 //! it between encoder samples.
 
 use crate::common;
+use crate::common::WithLaps;
 use approx::assert_abs_diff_eq;
 
 #[test]
@@ -42,6 +43,7 @@ fn exact_calibration_recovers_the_independent_simulators_errors() {
         let truth = &expected["parameters"];
         let calibration = common::calibrate(&dir.join(format!("{name}.mcap")));
         let exact = calibration
+            .u()
             .exact
             .as_ref()
             .unwrap_or_else(|e| panic!("{name}: {e}"));

@@ -4,6 +4,7 @@
 //! shuffle within its window.
 
 use crate::common;
+use crate::common::WithLaps;
 use proptest::prelude::*;
 use umbmark::{
     calibrate::umbmark::Correction,
@@ -94,9 +95,9 @@ proptest! {
         let (_, path) = common::simulated(dir.path(), "free.mcap", &config);
         let calibration = common::calibrate(&path);
         prop_assert_eq!(calibration.laps.len(), 2);
-        prop_assert!((calibration.figures.e_d - 1.0).abs() < 1e-4, "E_d {}", calibration.figures.e_d);
-        prop_assert!((calibration.figures.e_b - 1.0).abs() < 1e-4, "E_b {}", calibration.figures.e_b);
-        prop_assert!(calibration.figures.e_max_syst_m < 1e-3);
+        prop_assert!((calibration.u().figures.e_d - 1.0).abs() < 1e-4, "E_d {}", calibration.u().figures.e_d);
+        prop_assert!((calibration.u().figures.e_b - 1.0).abs() < 1e-4, "E_b {}", calibration.u().figures.e_b);
+        prop_assert!(calibration.u().figures.e_max_syst_m < 1e-3);
     }
 }
 

@@ -6,6 +6,7 @@
 //! agrees with that computation.
 
 use crate::common;
+use crate::common::WithLaps;
 use std::path::PathBuf;
 
 use approx::assert_abs_diff_eq;
@@ -80,6 +81,7 @@ fn the_plain_set_gives_the_original_authors_e_d() {
         .collect();
     let f = calibrate::calibrate(&inputs, &CalibrateOptions::default())
         .unwrap()
+        .u()
         .figures;
     assert_abs_diff_eq!(f.e_d, 0.998895, epsilon = 5e-7);
     assert_abs_diff_eq!(f.e_b, 1.007290, epsilon = 5e-5);
@@ -93,8 +95,8 @@ fn held_out_laps_show_what_the_leave_one_out_e_max_syst_cannot() {
             .map(|path| Input { path, bumps: false })
             .collect();
         let calibration = calibrate::calibrate(&inputs, &CalibrateOptions::default()).unwrap();
-        let after = calibration.after.figures.e_max_syst_m;
-        let loo = calibration.after.leave_one_out.unwrap().e_max_syst_m;
+        let after = calibration.u().after.figures.e_max_syst_m;
+        let loo = calibration.u().after.leave_one_out.unwrap().e_max_syst_m;
         // Built on means, the leave-one-out centres of gravity are the
         // in-sample ones to first order.
         assert!(
@@ -103,7 +105,7 @@ fn held_out_laps_show_what_the_leave_one_out_e_max_syst_cannot() {
         );
         // A held-out lap ends farther from its start than the laps the
         // correction was fitted on, and no nearer than the random floor.
-        let held = calibration.after.held_out.unwrap();
+        let held = calibration.u().after.held_out.unwrap();
         let in_sample = calibration
             .laps
             .iter()

@@ -4,6 +4,7 @@
 //! kind of ground truth. Their calibration agrees with the protobuf one.
 
 use crate::common;
+use crate::common::WithLaps;
 use crate::common::{text, umbmark};
 use approx::assert_abs_diff_eq;
 use umbmark::{
@@ -63,18 +64,18 @@ fn every_ground_truth_kind_gives_the_protobuf_calibration() {
             );
         }
         assert_abs_diff_eq!(
-            calibration.figures.e_d,
-            reference.figures.e_d,
+            calibration.u().figures.e_d,
+            reference.u().figures.e_d,
             epsilon = 1e-7
         );
         assert_abs_diff_eq!(
-            calibration.figures.e_b,
-            reference.figures.e_b,
+            calibration.u().figures.e_b,
+            reference.u().figures.e_b,
             epsilon = 1e-7
         );
         assert_abs_diff_eq!(
-            calibration.correction.wheelbase_m,
-            reference.correction.wheelbase_m,
+            calibration.correction().wheelbase_m,
+            reference.correction().wheelbase_m,
             epsilon = 1e-9
         );
     }

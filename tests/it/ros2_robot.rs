@@ -8,6 +8,7 @@
 //! gives the protobuf recording's calibration (to what each source can
 //! give), and the wheel odometry is never taken as ground truth.
 
+use crate::common::WithLaps;
 use std::path::{Path, PathBuf};
 
 use crate::common::{self, text, umbmark};
@@ -86,8 +87,8 @@ fn joint_positions_plain_or_file_compressed_give_the_protobuf_calibration() {
             position < 1e-9 && heading < 1e-9,
             "{name}: {position} m, {heading} rad"
         );
-        assert!((calibration.figures.e_d - reference.figures.e_d).abs() < 1e-9);
-        assert!((calibration.figures.e_b - reference.figures.e_b).abs() < 1e-9);
+        assert!((calibration.u().figures.e_d - reference.u().figures.e_d).abs() < 1e-9);
+        assert!((calibration.u().figures.e_b - reference.u().figures.e_b).abs() < 1e-9);
     }
 }
 
@@ -148,7 +149,7 @@ fn the_controllers_odometry_gives_the_encoders_travel_back() {
         position < 1e-9 && heading < 1e-9,
         "{position} m, {heading} rad"
     );
-    assert!((calibration.figures.e_b - reference.figures.e_b).abs() < 1e-9);
+    assert!((calibration.u().figures.e_b - reference.u().figures.e_b).abs() < 1e-9);
     assert!(
         calibration
             .run
@@ -175,7 +176,7 @@ fn the_controllers_odometry_gives_the_encoders_travel_back() {
         &options_with(nominal, None),
     )
     .unwrap();
-    assert!((wrong.figures.e_b - reference.figures.e_b).abs() > 1e-3);
+    assert!((wrong.u().figures.e_b - reference.u().figures.e_b).abs() > 1e-3);
 }
 
 #[test]
@@ -197,8 +198,8 @@ fn integrated_joint_velocities_come_close_and_say_they_are_less_exact() {
     assert!(position < 0.005, "{position} m");
     assert!(heading < 1e-12, "{heading} rad");
     eprintln!("velocities against positions: {position:e} m, {heading:e} rad");
-    assert!((calibration.figures.e_d - reference.figures.e_d).abs() < 1e-4);
-    assert!((calibration.figures.e_b - reference.figures.e_b).abs() < 1e-4);
+    assert!((calibration.u().figures.e_d - reference.u().figures.e_d).abs() < 1e-4);
+    assert!((calibration.u().figures.e_b - reference.u().figures.e_b).abs() < 1e-4);
     let report = umbmark::report::json::Report::new(&calibration);
     let source = &report.sources[0];
     assert_eq!(source.wheels_source.as_deref(), Some("joint-velocities"));

@@ -2,6 +2,7 @@
 //! simulated recordings with random wheel noise of the per-wheel model.
 
 use crate::common;
+use crate::common::WithLaps;
 use umbmark::{odometry::WheelNoise, simulate::SimConfig};
 
 fn noisy(seed: u64) -> SimConfig {
@@ -28,7 +29,7 @@ fn return_positions_fall_inside_their_95_percent_ellipses() {
     for seed in 1..=8 {
         let (_, path) = common::simulated(dir.path(), &format!("{seed}.mcap"), &noisy(seed));
         let calibration = common::calibrate(&path);
-        let fit = calibration.wheel_noise.as_ref().expect("a noise fit");
+        let fit = calibration.u().wheel_noise.as_ref().expect("a noise fit");
         assert_eq!(fit.laps, 10);
         fitted.push(fit.noise);
         for lap in &calibration.laps {
@@ -58,7 +59,7 @@ fn return_positions_fall_inside_their_95_percent_ellipses() {
 #[test]
 fn noise_free_laps_fit_no_noise() {
     let calibration = common::calibrate(&common::fixture("umbmark-clean.mcap"));
-    let fit = calibration.wheel_noise.as_ref().expect("a noise fit");
+    let fit = calibration.u().wheel_noise.as_ref().expect("a noise fit");
     let k = fit.noise.k_right_m + fit.noise.k_left_m;
     // The clean fixture's laps differ only by where the encoder samples
     // fall along the path (micrometres): a fit below 1e-10 m is 30 000

@@ -3,6 +3,7 @@
 //! `tests/python/check_written.py`, run by `.ci/python-checks`.)
 
 use crate::common;
+use crate::common::WithLaps;
 use crate::common::umbmark;
 
 use std::{collections::BTreeMap, path::Path};
@@ -105,6 +106,7 @@ fn report_only_writes_no_recording() {
         [
             "controller-exact.yaml",
             "controller.yaml",
+            "drive-errors.svg",
             "paths.svg",
             "report.json",
             "report.md",
@@ -203,8 +205,8 @@ fn a_written_copy_calibrates_like_its_input() {
         .path()
         .join("umbmark-carried/umbmark-carried.umbmark.mcap");
     let (a, b) = (common::calibrate(&fixture), common::calibrate(&copy));
-    assert_eq!(a.figures, b.figures);
-    assert_eq!(a.correction, b.correction);
+    assert_eq!(a.u().figures, b.u().figures);
+    assert_eq!(a.correction(), b.correction());
 }
 
 #[test]
