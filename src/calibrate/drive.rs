@@ -24,7 +24,7 @@
 //! block), and each fit, judged on the block it left out, gives the
 //! held-out error over stretches of each length.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use crate::{
@@ -78,13 +78,16 @@ pub struct DriveOptions {
     pub jump_rad: f64,
     /// Share of the motion itself a jump must exceed besides.
     pub jump_share: f64,
-    /// Blocks in time for the standard errors and the held-out errors.
+    /// Blocks in time for the standard errors, at most.
     pub blocks: usize,
+    /// Blocks in time for the held-out errors (longer, for long stretches).
+    pub holdout_blocks: usize,
     /// Fewest stretches per block.
     pub min_stretches_per_block: usize,
     /// Huber's threshold, in robust standard deviations of a residual.
     pub huber_k: f64,
-    /// Reweighting rounds at most.
+    /// Gauss-Newton steps at most (each reweighted to convergence on the
+    /// linearisation).
     pub max_rounds: usize,
     /// Least straight travel, m (the scale and the diameter ratio).
     pub min_straight_m: f64,
@@ -108,10 +111,11 @@ impl Default for DriveOptions {
             jump_m: 0.02,
             jump_rad: 0.05,
             jump_share: 0.2,
-            blocks: 10,
+            blocks: 30,
+            holdout_blocks: 10,
             min_stretches_per_block: 5,
             huber_k: 3.0,
-            max_rounds: 6,
+            max_rounds: 12,
             min_straight_m: 10.0,
             min_turn_rad: 2.0 * std::f64::consts::PI,
             max_condition: 1e8,
@@ -277,7 +281,7 @@ pub struct Robust {
     pub down_weighted: usize,
     /// Share of the total weight they lost (0: none, 1: all).
     pub weight_lost: f64,
-    /// Reweighting rounds.
+    /// Gauss-Newton steps (linearisations of the drive).
     pub rounds: usize,
 }
 
@@ -353,22 +357,25 @@ struct Stretch {
 struct Aligned {
     /// Index of the truth pose.
     truth: usize,
-    /// Dead-reckoned pose (heading unwrapped) and cumulative wheel travel.
+    /// Dead-reckoned pose (heading unwrapped), cumulative wheel travel and
+    /// cumulative path length of the centre.
     odometry: Vector3<f64>,
     travel_m: f64,
+    path_m: f64,
 }
 
 /// The nominal odometry at each ground-truth time inside the encoders'
 /// span.
 fn align(nominal: OdometryParams, data: &DriveData) -> Vec<Aligned> {
     let mut reckoner = DeadReckoner::with_exact_arcs(nominal, Pose2::identity());
-    let mut travel = 0.0;
+    let (mut travel, mut path) = (0.0, 0.0);
     let mut out = Vec::with_capacity(data.truth.len());
     let mut next = data.truth.iter().enumerate().peekable();
-    let mut previous: Option<(i64, Vector3<f64>, f64)> = None;
+    let mut previous: Option<(i64, Vector3<f64>, f64, f64)> = None;
     for sample in &data.encoders {
         let step = reckoner.update(sample);
         travel += 0.5 * (step.left_m.abs() + step.right_m.abs());
+        path += step.distance_m.abs();
         let p = reckoner.position_m();
         let q1 = Vector3::new(p.x, p.y, reckoner.heading_rad());
         let t1 = sample.time_ns;
@@ -377,13 +384,14 @@ fn align(nominal: OdometryParams, data: &DriveData) -> Vec<Aligned> {
                 break;
             }
             next.next();
-            let Some((t0, q0, travel0)) = previous else {
+            let Some((t0, q0, travel0, path0)) = previous else {
                 // Before the first encoder sample: outside the span.
                 if truth.time_ns == t1 {
                     out.push(Aligned {
                         truth: i,
                         odometry: q1,
                         travel_m: travel,
+                        path_m: path,
                     });
                 }
                 continue;
@@ -397,9 +405,10 @@ fn align(nominal: OdometryParams, data: &DriveData) -> Vec<Aligned> {
                 truth: i,
                 odometry: q0 + (q1 - q0) * f,
                 travel_m: travel0 + (travel - travel0) * f,
+                path_m: path0 + (path - path0) * f,
             });
         }
-        previous = Some((t1, q1, travel));
+        previous = Some((t1, q1, travel, path));
     }
     out
 }
@@ -421,19 +430,32 @@ fn stretches_of(
     left_out: &mut LeftOut,
 ) -> Vec<Stretch> {
     let aligned = align(nominal, data);
-    let truth = |a: &Aligned| data.truth[a.truth];
+    let truth = |a: &Aligned| &data.truth[a.truth];
     // Chains: runs of aligned poses with no jump, gap or carry between them.
     let mut chains: Vec<std::ops::Range<usize>> = Vec::new();
     let mut chain_start = 0;
     let mut still_since: Option<usize> = None;
+    // How far each ground-truth motion is from the odometry's, in parallel
+    // (each pair on its own).
+    let offsets: Vec<(f64, f64)> = aligned
+        .par_windows(2)
+        .map(|w| {
+            let (a, b) = (&w[0], &w[1]);
+            let odometry = pose_of(&a.odometry).inverse() * pose_of(&b.odometry);
+            let true_motion = truth(a).pose_in_world.inverse() * truth(b).pose_in_world;
+            let off_m = (odometry.translation.vector - true_motion.translation.vector).norm();
+            let turned = b.odometry.z - a.odometry.z;
+            (
+                off_m,
+                wrap_angle_rad(turned - heading_rad(&true_motion)).abs(),
+            )
+        })
+        .collect();
     for i in 1..aligned.len() {
         let (a, b) = (&aligned[i - 1], &aligned[i]);
         let (ta, tb) = (truth(a), truth(b));
         let travel = b.travel_m - a.travel_m;
-        let odometry = pose_of(&a.odometry).inverse() * pose_of(&b.odometry);
-        let true_motion = ta.pose_in_world.inverse() * tb.pose_in_world;
-        let off_m = (odometry.translation.vector - true_motion.translation.vector).norm();
-        let off_rad = wrap_angle_rad(heading_rad(&odometry) - heading_rad(&true_motion)).abs();
+        let (off_m, off_rad) = offsets[i - 1];
         let mut cut = false;
         if tb.time_ns - ta.time_ns > options.max_gap_ns {
             cut = true;
@@ -494,7 +516,7 @@ fn stretches_of(
         chains.push(chain_start..aligned.len());
     }
 
-    let mut stretches = Vec::new();
+    let mut ends = Vec::new();
     for (c, chain) in chains.into_iter().enumerate() {
         let at = &aligned[chain.clone()];
         let moving = |k: usize| k + 1 < at.len() && at[k + 1].travel_m - at[k].travel_m > STILL_M;
@@ -505,14 +527,7 @@ fn stretches_of(
             let travel = at[k].travel_m - at[start].travel_m;
             let rests = !moving(k);
             if travel >= options.stretch_m || (rests && travel >= options.min_stretch_m) {
-                stretches.push(make_stretch(
-                    data,
-                    &at[start],
-                    &at[k],
-                    first_chain + c,
-                    nominal,
-                    options,
-                ));
+                ends.push((&at[start], &at[k], first_chain + c));
                 start = k;
             }
             if rests {
@@ -527,7 +542,10 @@ fn stretches_of(
             }
         }
     }
-    stretches
+    // Merging each stretch's samples is most of the work: in parallel.
+    ends.into_par_iter()
+        .map(|(from, to, chain)| make_stretch(data, from, to, chain, nominal, options))
+        .collect()
 }
 
 /// Adds `event` to `events`, or lengthens the last one when `event`
@@ -565,15 +583,10 @@ fn make_stretch(
         nominal,
         options.merge_tolerance_m,
     );
-    let mut path_m = 0.0;
-    let mut reckoner = DeadReckoner::new(nominal, Pose2::identity());
-    for sample in &track.encoders {
-        path_m += reckoner.update(sample).distance_m.abs();
-    }
     Stretch {
         track,
         chain,
-        path_m,
+        path_m: to.path_m - from.path_m,
     }
 }
 
@@ -590,17 +603,152 @@ fn motion_of(stretches: &[Stretch], nominal: OdometryParams) -> MotionShares {
     motion
 }
 
-/// Per stretch, the norm of its (unweighted) residual with `odometry`.
-fn residual_norms(stretches: &[Stretch], odometry: OdometryParams, half_b: f64) -> Vec<f64> {
-    stretches
-        .par_iter()
-        .map(|s| {
-            let mut out = Vec::with_capacity(3);
-            exact::track_residuals(odometry, &s.track, half_b, &mut out);
-            out.iter().map(|r| r * r).sum::<f64>().sqrt()
-        })
-        .collect()
+/// The stretches' residuals and their derivatives in the errors at one
+/// point: each stretch's residual is smooth in the three errors, so the
+/// fit steps from a linearisation (forward differences, as the exact fit's
+/// Jacobian) instead of dead-reckoning the drive at every trial point.
+struct Linearised {
+    residuals: Vec<Vector3<f64>>,
+    jacobians: Vec<Matrix3<f64>>,
 }
+
+impl Linearised {
+    fn at(robot: &RobotParams, stretches: &[Stretch], errors: &WheelErrors) -> Self {
+        let half_b = 0.5 * robot.wheelbase_m;
+        let at = errors.vector();
+        let odometry: Vec<OdometryParams> = std::iter::once(at)
+            .chain((0..3).map(|k| {
+                let mut up = at;
+                up[k] += JACOBIAN_STEP * at[k].abs().max(1.0);
+                up
+            }))
+            .map(|v| WheelErrors::from_vector(&v).odometry(robot))
+            .collect();
+        let (residuals, jacobians) = stretches
+            .par_iter()
+            .map(|s| {
+                let residual = |odometry: OdometryParams| {
+                    let mut out = Vec::with_capacity(3);
+                    exact::track_residuals(odometry, &s.track, half_b, &mut out);
+                    Vector3::new(out[0], out[1], out[2])
+                };
+                let r = residual(odometry[0]);
+                let mut j = Matrix3::zeros();
+                for k in 0..3 {
+                    let h = JACOBIAN_STEP * at[k].abs().max(1.0);
+                    j.set_column(k, &((residual(odometry[k + 1]) - r) / h));
+                }
+                (r, j)
+            })
+            .unzip();
+        Self {
+            residuals,
+            jacobians,
+        }
+    }
+
+    /// The weighted normal equations over the stretches `keep` selects.
+    fn normal(
+        &self,
+        weights: &[f64],
+        keep: impl Fn(usize) -> bool,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
+        let mut normal = Matrix3::zeros();
+        let mut gradient = Vector3::zeros();
+        for (i, ((r, j), w)) in self
+            .residuals
+            .iter()
+            .zip(&self.jacobians)
+            .zip(weights)
+            .enumerate()
+        {
+            if keep(i) {
+                normal += *w * j.transpose() * j;
+                gradient += *w * j.transpose() * r;
+            }
+        }
+        (normal, gradient)
+    }
+
+    /// The Gauss-Newton step over the stretches `keep` selects.
+    fn step(&self, weights: &[f64], keep: impl Fn(usize) -> bool + Copy) -> Option<Vector3<f64>> {
+        let (normal, gradient) = self.normal(weights, keep);
+        normal.cholesky().map(|c| -c.solve(&gradient))
+    }
+
+    /// The Gauss-Newton step over the stretches `keep` selects, reweighted
+    /// with Huber's weights (from the residuals the step leaves) until
+    /// they settle, starting from `weights`.
+    fn reweighted(
+        &self,
+        weights: &[f64],
+        huber_k: f64,
+        keep: impl Fn(usize) -> bool + Copy,
+    ) -> Option<(Vector3<f64>, Settled)> {
+        let mut weights = weights.to_vec();
+        let mut step = self.step(&weights, keep)?;
+        let mut robust = None;
+        for _ in 0..100 {
+            let norms: Vec<f64> = self
+                .residuals
+                .iter()
+                .zip(&self.jacobians)
+                .enumerate()
+                .filter(|(i, _)| keep(*i))
+                .map(|(_, (r, j))| (r + j * step).norm())
+                .collect();
+            let (kept, scale_m, threshold_m) = huber_weights(&norms, huber_k);
+            let mut kept = kept.into_iter();
+            let mut change: f64 = 0.0;
+            for (i, w) in weights.iter_mut().enumerate() {
+                if keep(i) {
+                    let next = kept.next().unwrap_or(1.0);
+                    change = change.max((next - *w).abs());
+                    *w = next;
+                }
+            }
+            let used: Vec<f64> = (0..weights.len())
+                .filter(|&i| keep(i))
+                .map(|i| weights[i])
+                .collect();
+            robust = Some(Robust {
+                scale_m,
+                threshold_m,
+                down_weighted: used.iter().filter(|&&w| w < 1.0).count(),
+                weight_lost: used.iter().map(|w| 1.0 - w).sum::<f64>() / used.len().max(1) as f64,
+                rounds: 0,
+            });
+            step = self.step(&weights, keep)?;
+            if change < 1e-6 {
+                break;
+            }
+        }
+        Some((
+            step,
+            Settled {
+                weights,
+                robust: robust?,
+            },
+        ))
+    }
+
+    /// Condition number of the weighted normal equations.
+    fn condition(&self, weights: &[f64]) -> f64 {
+        let (normal, _) = self.normal(weights, |_| true);
+        let eigen = normal.symmetric_eigenvalues();
+        let (min, max) = (eigen.min(), eigen.max());
+        if min <= 0.0 { f64::INFINITY } else { max / min }
+    }
+}
+
+/// Weights that settled, and what they did.
+struct Settled {
+    weights: Vec<f64>,
+    robust: Robust,
+}
+
+/// Relative step of the forward differences.
+const JACOBIAN_STEP: f64 = 1e-6;
 
 /// Median norm of a 3-D standard normal vector: the robust scale is the
 /// median norm over it.
@@ -628,8 +776,8 @@ pub fn calibrate(
     start: WheelErrors,
     options: &DriveOptions,
 ) -> Result<DriveCalibration, DriveError> {
+    let t0 = std::time::Instant::now();
     let nominal = OdometryParams::nominal(robot);
-    let half_b = 0.5 * robot.wheelbase_m;
     let mut left_out = LeftOut {
         jumps: Vec::new(),
         carried: Vec::new(),
@@ -654,6 +802,11 @@ pub fn calibrate(
             left_out: left_out.jumps.len() + left_out.carried.len() + left_out.gaps.len(),
         });
     }
+    log::debug!(
+        "drive: {} stretches cut in {:.3} s",
+        stretches.len(),
+        t0.elapsed().as_secs_f64()
+    );
     let motion = motion_of(&stretches, nominal);
     let mut reasons = motion.lacking(options);
     let blocks = options
@@ -672,9 +825,8 @@ pub fn calibrate(
         return Err(DriveError::Unobservable { reasons, motion });
     }
 
-    // Iteratively reweighted least squares with Huber's weights.
-    let tracks: Vec<&Track> = stretches.iter().map(|s| &s.track).collect();
-    let mut weights: Vec<f64> = Vec::new();
+    // Gauss-Newton over the stretches' linearisations, reweighted with
+    // Huber's weights at each step (iteratively reweighted least squares).
     let mut errors = start;
     let mut robust = Robust {
         scale_m: 0.0,
@@ -683,39 +835,30 @@ pub fn calibrate(
         weight_lost: 0.0,
         rounds: 0,
     };
+    let mut weights = vec![1.0; stretches.len()];
+    let mut linear = Linearised::at(robot, &stretches, &errors);
+    let singular = || ExactError::IllConditioned {
+        condition: f64::INFINITY,
+        max: options.max_condition,
+    };
     for round in 1..=options.max_rounds.max(1) {
-        let (fitted, _) = exact::solve(robot, tracks.clone(), &weights, errors)?;
-        errors = fitted;
-        let norms = residual_norms(&stretches, errors.odometry(robot), half_b);
-        let (next, scale_m, threshold_m) = huber_weights(&norms, options.huber_k);
-        let change = if weights.is_empty() {
-            next.iter().map(|w| 1.0 - w).fold(0.0, f64::max)
-        } else {
-            next.iter()
-                .zip(&weights)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max)
-        };
+        // Reweighting on the linearisation until the weights settle: each
+        // round costs three-by-three solves, not a pass over the drive.
+        let (step, settled) = linear
+            .reweighted(&weights, options.huber_k, |_| true)
+            .ok_or_else(singular)?;
+        weights = settled.weights;
         robust = Robust {
-            scale_m,
-            threshold_m,
-            down_weighted: next.iter().filter(|&&w| w < 1.0).count(),
-            weight_lost: next.iter().map(|w| 1.0 - w).sum::<f64>() / next.len() as f64,
             rounds: round,
+            ..settled.robust
         };
-        weights = next;
-        if change < 1e-3 {
+        errors = WheelErrors::from_vector(&(errors.vector() + step));
+        linear = Linearised::at(robot, &stretches, &errors);
+        if step.amax() < 1e-9 {
             break;
         }
     }
-    let (errors, problem) = exact::solve(robot, tracks.clone(), &weights, errors)?;
-    let jacobian =
-        levenberg_marquardt::LeastSquaresProblem::jacobian(&problem).ok_or_else(|| {
-            ExactError::NoConvergence {
-                reason: "no Jacobian at the optimum".to_string(),
-            }
-        })?;
-    let condition = exact::condition_number(&jacobian);
+    let condition = linear.condition(&weights);
     if !exact::plausible(&errors) || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
             condition,
@@ -723,29 +866,40 @@ pub fn calibrate(
         }
         .into());
     }
-    let residuals = problem.residuals_at_optimum();
-    let rms_residual_m = (residuals.norm_squared() / residuals.len().max(1) as f64).sqrt();
+    let weighted: f64 = linear
+        .residuals
+        .iter()
+        .zip(&weights)
+        .map(|(r, w)| w * r.norm_squared())
+        .sum();
+    let rms_residual_m = (weighted / (3 * stretches.len()) as f64).sqrt();
 
-    // Blocks in time: each left out in turn.
-    let block_of = |i: usize| i * blocks / stretches.len();
-    let block_fits: Vec<WheelErrors> = (0..blocks)
-        .into_par_iter()
-        .map(|block| {
-            let (kept, kept_weights): (Vec<&Track>, Vec<f64>) = stretches
-                .iter()
-                .zip(&weights)
-                .enumerate()
-                .filter(|(i, _)| block_of(*i) != block)
-                .map(|(_, (s, w))| (&s.track, *w))
-                .unzip();
-            exact::solve(robot, kept, &kept_weights, errors).map(|(e, _)| e)
-        })
-        .collect::<Result<_, _>>()?;
+    // Blocks in time, each left out in turn, a Gauss-Newton step from the
+    // optimum on the others (the fit's linearisation is exact to second
+    // order in the step, far below its standard errors): many short blocks
+    // for the standard errors (a jackknife of B blocks has B - 1 degrees of
+    // freedom), fewer long ones for the held-out errors over long stretches.
+    let count = stretches.len();
+    let fits_without = |blocks: usize| {
+        let block_of = move |i: usize| i * blocks / count;
+        let fits = (0..blocks)
+            .map(|block| {
+                linear
+                    .reweighted(&weights, options.huber_k, |i| block_of(i) != block)
+                    .map(|(step, _)| WheelErrors::from_vector(&(errors.vector() + step)))
+                    .ok_or_else(singular)
+            })
+            .collect::<Result<Vec<WheelErrors>, _>>();
+        fits.map(|fits| (fits, block_of))
+    };
+    let (block_fits, _) = fits_without(blocks)?;
+    let holdout_blocks = options.holdout_blocks.clamp(2, blocks);
+    let (holdout_fits, holdout_block_of) = fits_without(holdout_blocks)?;
     let holdout = holdout(
         robot,
         &stretches,
-        &block_fits,
-        block_of,
+        &holdout_fits,
+        holdout_block_of,
         &options.holdout_lengths_m,
     );
     Ok(DriveCalibration {

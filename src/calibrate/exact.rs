@@ -208,11 +208,11 @@ impl WheelErrors {
         OdometryParams::corrected(robot, c_l, c_r, self.e_b * robot.wheelbase_m)
     }
 
-    fn vector(&self) -> Vector3<f64> {
+    pub(crate) fn vector(&self) -> Vector3<f64> {
         Vector3::new(self.e_d, self.e_b, self.e_s)
     }
 
-    fn from_vector(v: &Vector3<f64>) -> Self {
+    pub(crate) fn from_vector(v: &Vector3<f64>) -> Self {
         Self {
             e_d: v.x,
             e_b: v.y,

@@ -6,6 +6,7 @@ mod batch;
 mod calibrate;
 mod cli;
 mod common;
+mod drive;
 mod exact;
 mod faults;
 mod fuzz_regressions;
