@@ -24,7 +24,7 @@
 //! block), and each fit, judged on the block it left out, gives the
 //! held-out error over stretches of each length.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
 use crate::{
@@ -160,11 +160,12 @@ pub enum DriveError {
 pub struct MotionShares {
     /// Mean wheel travel of both wheels, m.
     pub travel_m: f64,
-    /// Straight travel (turning radius above 10 m), forward and back, m.
+    /// Straight travel (turning radius above 5 wheelbases), forward and
+    /// back, m.
     pub straight_m: f64,
     /// Of it, in reverse, m.
     pub reverse_m: f64,
-    /// Travel along arcs (radius between b/8 and 10 m), m.
+    /// Travel along arcs (radius between b/8 and 5 b), m.
     pub arc_m: f64,
     /// Heading turned to the left along arcs, rad.
     pub arc_left_rad: f64,
@@ -192,7 +193,9 @@ impl MotionShares {
         let turn = (right_m - left_m) / (2.0 * half_b);
         let travel = 0.5 * (left_m.abs() + right_m.abs());
         self.travel_m += travel;
-        if turn.abs() * 10.0 <= ds.abs() {
+        // Straight: the wheels' travels within 20% of each other (a turning
+        // radius above 5 b), as a robot holding its heading drives.
+        if turn.abs() * half_b <= 0.1 * ds.abs() {
             self.straight_m += ds.abs();
             if ds < 0.0 {
                 self.reverse_m += ds.abs();
@@ -311,6 +314,62 @@ pub struct Holdout {
     pub by_length: Vec<HoldoutRow>,
 }
 
+/// Where the ground truth's frame sits on the robot: its pose in the
+/// robot's kinematic frame (x forward from the wheel axle's centre, y to
+/// the left), so that `ground truth = robot * offset`. A motion-capture
+/// body is seldom placed exactly over the axle, nor aligned with it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct FrameOffset {
+    /// Forward, m.
+    pub x_m: f64,
+    /// To the left, m.
+    pub y_m: f64,
+    /// Yaw, rad.
+    pub yaw_rad: f64,
+}
+
+impl FrameOffset {
+    fn pose(&self) -> Pose2 {
+        crate::math::pose2(self.x_m, self.y_m, self.yaw_rad)
+    }
+
+    /// The robot's motion between two ground-truth poses whose relative
+    /// motion is `truth_motion`.
+    fn robot_motion(&self, truth_motion: &Pose2) -> Pose2 {
+        let offset = self.pose();
+        offset * truth_motion * offset.inverse()
+    }
+}
+
+/// The six unknowns: `E_d`, `E_b`, `E_s`, and the frame offset.
+type Params = SVector<f64, 6>;
+
+fn params(errors: &WheelErrors, frame: &FrameOffset) -> Params {
+    Params::from_column_slice(&[
+        errors.e_d,
+        errors.e_b,
+        errors.e_s,
+        frame.x_m,
+        frame.y_m,
+        frame.yaw_rad,
+    ])
+}
+
+fn split(p: &Params) -> (WheelErrors, FrameOffset) {
+    (
+        WheelErrors {
+            e_d: p[0],
+            e_b: p[1],
+            e_s: p[2],
+        },
+        FrameOffset {
+            x_m: p[3],
+            y_m: p[4],
+            yaw_rad: p[5],
+        },
+    )
+}
+
 /// The drive-wide calibration.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DriveCalibration {
@@ -318,6 +377,10 @@ pub struct DriveCalibration {
     pub errors: WheelErrors,
     /// Standard errors, from the fits each made without one block.
     pub standard_errors: WheelErrors,
+    /// The ground truth's frame on the robot, fitted with the errors.
+    pub frame: FrameOffset,
+    /// Its standard errors.
+    pub frame_standard_errors: FrameOffset,
     /// Blocks in time.
     pub blocks: usize,
     /// Condition number of the normal equations at the optimum.
@@ -603,40 +666,64 @@ fn motion_of(stretches: &[Stretch], nominal: OdometryParams) -> MotionShares {
     motion
 }
 
-/// The stretches' residuals and their derivatives in the errors at one
-/// point: each stretch's residual is smooth in the three errors, so the
-/// fit steps from a linearisation (forward differences, as the exact fit's
-/// Jacobian) instead of dead-reckoning the drive at every trial point.
+/// The stretches' residuals and their derivatives in the six unknowns at
+/// one point: each stretch's residual is smooth in them, so the fit steps
+/// from a linearisation (forward differences, as the exact fit's Jacobian)
+/// instead of dead-reckoning the drive at every trial point.
 struct Linearised {
     residuals: Vec<Vector3<f64>>,
-    jacobians: Vec<Matrix3<f64>>,
+    jacobians: Vec<SMatrix<f64, 3, 6>>,
+}
+
+/// A stretch's residual: its dead-reckoned motion minus the robot's true
+/// one, in the frame of its start (x, y, and the heading times `b/2`).
+fn residual(reckoned: &Pose2, truth: &Pose2, half_b: f64) -> Vector3<f64> {
+    let d = reckoned.translation.vector - truth.translation.vector;
+    let turn = wrap_angle_rad(heading_rad(reckoned) - heading_rad(truth));
+    Vector3::new(d.x, d.y, turn * half_b)
+}
+
+impl Stretch {
+    /// The ground truth's motion over the stretch, in its own frame.
+    fn truth_motion(&self) -> Pose2 {
+        self.track.points[0].1.inverse() * self.track.points[1].1
+    }
 }
 
 impl Linearised {
-    fn at(robot: &RobotParams, stretches: &[Stretch], errors: &WheelErrors) -> Self {
+    fn at(robot: &RobotParams, stretches: &[Stretch], at: &Params) -> Self {
         let half_b = 0.5 * robot.wheelbase_m;
-        let at = errors.vector();
-        let odometry: Vec<OdometryParams> = std::iter::once(at)
-            .chain((0..3).map(|k| {
-                let mut up = at;
-                up[k] += JACOBIAN_STEP * at[k].abs().max(1.0);
+        let steps: Vec<f64> = (0..6)
+            .map(|k| JACOBIAN_STEP * at[k].abs().max(1.0))
+            .collect();
+        let points: Vec<(WheelErrors, FrameOffset)> = std::iter::once(*at)
+            .chain((0..6).map(|k| {
+                let mut up = *at;
+                up[k] += steps[k];
                 up
             }))
-            .map(|v| WheelErrors::from_vector(&v).odometry(robot))
+            .map(|p| split(&p))
             .collect();
+        let odometry: Vec<OdometryParams> =
+            points[..4].iter().map(|(e, _)| e.odometry(robot)).collect();
         let (residuals, jacobians) = stretches
             .par_iter()
             .map(|s| {
-                let residual = |odometry: OdometryParams| {
-                    let mut out = Vec::with_capacity(3);
-                    exact::track_residuals(odometry, &s.track, half_b, &mut out);
-                    Vector3::new(out[0], out[1], out[2])
-                };
-                let r = residual(odometry[0]);
-                let mut j = Matrix3::zeros();
-                for k in 0..3 {
-                    let h = JACOBIAN_STEP * at[k].abs().max(1.0);
-                    j.set_column(k, &((residual(odometry[k + 1]) - r) / h));
+                let reckoned: Vec<Pose2> = odometry
+                    .iter()
+                    .map(|o| s.track.reckoned_motions(*o)[0])
+                    .collect();
+                let truth = s.truth_motion();
+                let frame = |k: usize| points[k].1.robot_motion(&truth);
+                let r = residual(&reckoned[0], &frame(0), half_b);
+                let mut j = SMatrix::<f64, 3, 6>::zeros();
+                for k in 0..6 {
+                    let moved = if k < 3 {
+                        residual(&reckoned[k + 1], &frame(0), half_b)
+                    } else {
+                        residual(&reckoned[0], &frame(k + 1), half_b)
+                    };
+                    j.set_column(k, &((moved - r) / steps[k]));
                 }
                 (r, j)
             })
@@ -652,9 +739,9 @@ impl Linearised {
         &self,
         weights: &[f64],
         keep: impl Fn(usize) -> bool,
-    ) -> (Matrix3<f64>, Vector3<f64>) {
-        let mut normal = Matrix3::zeros();
-        let mut gradient = Vector3::zeros();
+    ) -> (SMatrix<f64, 6, 6>, Params) {
+        let mut normal = SMatrix::<f64, 6, 6>::zeros();
+        let mut gradient = Params::zeros();
         for (i, ((r, j), w)) in self
             .residuals
             .iter()
@@ -671,7 +758,7 @@ impl Linearised {
     }
 
     /// The Gauss-Newton step over the stretches `keep` selects.
-    fn step(&self, weights: &[f64], keep: impl Fn(usize) -> bool + Copy) -> Option<Vector3<f64>> {
+    fn step(&self, weights: &[f64], keep: impl Fn(usize) -> bool + Copy) -> Option<Params> {
         let (normal, gradient) = self.normal(weights, keep);
         normal.cholesky().map(|c| -c.solve(&gradient))
     }
@@ -684,7 +771,7 @@ impl Linearised {
         weights: &[f64],
         huber_k: f64,
         keep: impl Fn(usize) -> bool + Copy,
-    ) -> Option<(Vector3<f64>, Settled)> {
+    ) -> Option<(Params, Settled)> {
         let mut weights = weights.to_vec();
         let mut step = self.step(&weights, keep)?;
         let mut robust = None;
@@ -827,7 +914,7 @@ pub fn calibrate(
 
     // Gauss-Newton over the stretches' linearisations, reweighted with
     // Huber's weights at each step (iteratively reweighted least squares).
-    let mut errors = start;
+    let mut at = params(&start, &FrameOffset::default());
     let mut robust = Robust {
         scale_m: 0.0,
         threshold_m: f64::INFINITY,
@@ -836,7 +923,7 @@ pub fn calibrate(
         rounds: 0,
     };
     let mut weights = vec![1.0; stretches.len()];
-    let mut linear = Linearised::at(robot, &stretches, &errors);
+    let mut linear = Linearised::at(robot, &stretches, &at);
     let singular = || ExactError::IllConditioned {
         condition: f64::INFINITY,
         max: options.max_condition,
@@ -852,12 +939,32 @@ pub fn calibrate(
             rounds: round,
             ..settled.robust
         };
-        errors = WheelErrors::from_vector(&(errors.vector() + step));
-        linear = Linearised::at(robot, &stretches, &errors);
+        at += step;
+        linear = Linearised::at(robot, &stretches, &at);
         if step.amax() < 1e-9 {
             break;
         }
     }
+    if log::log_enabled!(log::Level::Trace) {
+        for ((s, r), w) in stretches.iter().zip(&linear.residuals).zip(&weights) {
+            let truth = s.truth_motion();
+            log::trace!(
+                "stretch {} +{:.2} s chain {}: path {:.3} m, true motion ({:.3}, {:.3}, {:.1} deg), residual ({:+.1}, {:+.1}, {:+.1}) mm, weight {:.2}",
+                s.track.points[0].0,
+                (s.track.points[1].0 - s.track.points[0].0) as f64 * 1e-9,
+                s.chain,
+                s.path_m,
+                truth.translation.x,
+                truth.translation.y,
+                heading_rad(&truth).to_degrees(),
+                r.x * 1e3,
+                r.y * 1e3,
+                r.z * 1e3,
+                w
+            );
+        }
+    }
+    let (errors, frame) = split(&at);
     let condition = linear.condition(&weights);
     if !exact::plausible(&errors) || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
@@ -886,10 +993,10 @@ pub fn calibrate(
             .map(|block| {
                 linear
                     .reweighted(&weights, options.huber_k, |i| block_of(i) != block)
-                    .map(|(step, _)| WheelErrors::from_vector(&(errors.vector() + step)))
+                    .map(|(step, _)| split(&(at + step)))
                     .ok_or_else(singular)
             })
-            .collect::<Result<Vec<WheelErrors>, _>>();
+            .collect::<Result<Vec<(WheelErrors, FrameOffset)>, _>>();
         fits.map(|fits| (fits, block_of))
     };
     let (block_fits, _) = fits_without(blocks)?;
@@ -902,9 +1009,25 @@ pub fn calibrate(
         holdout_block_of,
         &options.holdout_lengths_m,
     );
+    let errors_out: Vec<WheelErrors> = block_fits.iter().map(|(e, _)| *e).collect();
+    let frames_out: Vec<WheelErrors> = block_fits
+        .iter()
+        .map(|(_, f)| WheelErrors {
+            e_d: f.x_m,
+            e_b: f.y_m,
+            e_s: f.yaw_rad,
+        })
+        .collect();
+    let frame_spread = exact::jackknife(&frames_out);
     Ok(DriveCalibration {
         errors,
-        standard_errors: exact::jackknife(&block_fits),
+        standard_errors: exact::jackknife(&errors_out),
+        frame,
+        frame_standard_errors: FrameOffset {
+            x_m: frame_spread.e_d,
+            y_m: frame_spread.e_b,
+            yaw_rad: frame_spread.e_s,
+        },
         blocks,
         condition,
         rms_residual_m,
@@ -923,7 +1046,7 @@ pub fn calibrate(
 fn holdout(
     robot: &RobotParams,
     stretches: &[Stretch],
-    block_fits: &[WheelErrors],
+    block_fits: &[(WheelErrors, FrameOffset)],
     block_of: impl Fn(usize) -> usize + Sync,
     lengths_m: &[f64],
 ) -> Holdout {
@@ -936,10 +1059,13 @@ fn holdout(
             .collect()
     };
     let before = motions(&|_| nominal);
-    let after = motions(&|i| block_fits[block_of(i)].odometry(robot));
+    let after = motions(&|i| block_fits[block_of(i)].0.odometry(robot));
+    // The robot's true motion with the frame offset each block's fit found
+    // (for both: the offset is no odometry error).
     let truth: Vec<Pose2> = stretches
         .iter()
-        .map(|s| s.track.points[0].1.inverse() * s.track.points[1].1)
+        .enumerate()
+        .map(|(i, s)| block_fits[block_of(i)].1.robot_motion(&s.truth_motion()))
         .collect();
     let by_length: Vec<HoldoutRow> = lengths_m
         .iter()
@@ -1033,6 +1159,31 @@ mod tests {
         let before = fit.holdout.before_m.unwrap();
         assert!(after < 0.1 * before, "{before} -> {after}");
         assert!(fit.left_out.jumps.is_empty() && fit.left_out.gaps.is_empty());
+    }
+
+    #[test]
+    fn the_ground_truth_frame_off_the_axle_is_found_with_the_errors() {
+        let config = SimConfig {
+            truth_offset: [0.12, -0.03, 0.02],
+            ground_truth_noise_m: 0.0005,
+            ..ordinary(600.0)
+        };
+        let (robot, data) = drive(&config);
+        let fit = calibrate(&robot, &[data], WheelErrors::NONE, &DriveOptions::default()).unwrap();
+        let (f, se) = (fit.frame, fit.frame_standard_errors);
+        for (name, fitted, se, truth) in [
+            ("x", f.x_m, se.x_m, 0.12),
+            ("y", f.y_m, se.y_m, -0.03),
+            ("yaw", f.yaw_rad, se.yaw_rad, 0.02),
+        ] {
+            assert!(
+                (fitted - truth).abs() < 4.0 * se && se < 2e-3,
+                "{name}: {fitted} ± {se} against {truth}"
+            );
+        }
+        for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
+            assert!(r.abs() < 1e-3, "{:?}", fit.errors);
+        }
     }
 
     #[test]

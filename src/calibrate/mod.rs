@@ -225,6 +225,9 @@ pub struct Calibration {
     /// The exact calibration over the whole drive, or why the drive gives
     /// none.
     pub drive: std::result::Result<DriveCalibration, DriveError>,
+    /// UMBmark's figures of the bump-free laps dead-reckoned with the
+    /// drive-wide calibration, when there are both.
+    pub drive_on_laps: Option<Figures>,
 }
 
 impl Calibration {
@@ -333,12 +336,18 @@ pub fn combine(mut recordings: Vec<Recording>) -> Result<Calibration> {
             });
         }
     };
-    Ok(Calibration {
+    let mut calibration = Calibration {
         run,
         laps,
         umbmark,
         drive,
-    })
+        drive_on_laps: None,
+    };
+    if let (Ok(_), Ok(drive)) = (&calibration.umbmark, &calibration.drive) {
+        let odometry = drive.odometry(&calibration.run.robot);
+        calibration.drive_on_laps = Some(figures_with(&calibration, odometry)?);
+    }
+    Ok(calibration)
 }
 
 /// UMBmark and what rests on the laps.

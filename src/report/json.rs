@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use crate::{
-    calibrate::drive::{DriveCalibration, DriveError, Holdout, LeftOut, MotionShares, Robust},
+    calibrate::drive::{DriveError, FrameOffset, Holdout, LeftOut, MotionShares, Robust},
     calibrate::exact::{ExactError, WheelErrors},
     calibrate::figures::HeldOut,
     calibrate::umbmark::{
@@ -317,9 +317,20 @@ pub struct DriveReport {
     /// The corrected parameters of the fit (diameters relative to the
     /// nominal one, so they carry `E_s`).
     pub correction: Option<Correction>,
+    /// The ground truth's frame on the robot (`ground truth = robot *
+    /// offset`), fitted with the errors.
+    #[serde(default)]
+    pub frame: Option<FrameOffset>,
+    /// Its standard errors.
+    #[serde(default)]
+    pub frame_standard_errors: Option<FrameOffset>,
     /// Held-out RMS position errors per 10 m of travel (`before_m`,
     /// `after_m`) and per stretch length.
     pub holdout: Option<Holdout>,
+    /// E_max,syst of the laps dead-reckoned with the fit, when there are
+    /// laps, m (in sample: the laps are part of the drive).
+    #[serde(default)]
+    pub e_max_syst_after_m: Option<f64>,
     /// The kinds of motion in the drive.
     pub motion: Option<MotionShares>,
     /// Condition number of the normal equations.
@@ -337,13 +348,17 @@ pub struct DriveReport {
 }
 
 impl DriveReport {
-    fn of(drive: &Result<DriveCalibration, DriveError>, robot: &RobotParams) -> Self {
-        match drive {
+    fn of(calibration: &Calibration) -> Self {
+        let robot = &calibration.run.robot;
+        match &calibration.drive {
             Ok(fit) => Self {
                 refused: None,
+                e_max_syst_after_m: calibration.drive_on_laps.map(|f| f.e_max_syst_m),
                 errors: Some(fit.errors),
                 standard_errors: Some(fit.standard_errors),
                 correction: Some(Correction::of(robot, &fit.errors)),
+                frame: Some(fit.frame),
+                frame_standard_errors: Some(fit.frame_standard_errors),
                 holdout: Some(fit.holdout.clone()),
                 motion: Some(fit.motion),
                 condition: Some(fit.condition),
@@ -567,7 +582,7 @@ impl Report {
                     laps: fit.laps,
                     share_inside_95: fit.share_inside_95,
                 }),
-            drive: DriveReport::of(&calibration.drive, &calibration.run.robot),
+            drive: DriveReport::of(calibration),
             warnings: calibration
                 .run
                 .warnings

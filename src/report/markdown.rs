@@ -101,6 +101,7 @@ fn drive(report: &Report, out: &mut impl Write) -> io::Result<()> {
     writeln!(
         out,
         "Relative motions over stretches of the whole drive against the ground truth, \
+         with the ground truth's frame on the robot (lever arm and yaw) fitted alongside, \
          Huber-weighted; standard errors from {} blocks of the drive in time, each left out in turn; \
          condition number {:.1}.\n",
         d.blocks.unwrap_or(0),
@@ -111,6 +112,29 @@ fn drive(report: &Report, out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "| E_d | {:.6} | {:.1e} |", e.e_d, se.e_d)?;
     writeln!(out, "| E_b | {:.6} | {:.1e} |", e.e_b, se.e_b)?;
     writeln!(out, "| E_s | {:.6} | {:.1e} |", e.e_s, se.e_s)?;
+    if let (Some(f), Some(fse)) = (&d.frame, &d.frame_standard_errors) {
+        writeln!(
+            out,
+            "| ground-truth frame on the robot: x, y (mm) | {:.1}, {:.1} | {:.1}, {:.1} |",
+            f.x_m * 1e3,
+            f.y_m * 1e3,
+            fse.x_m * 1e3,
+            fse.y_m * 1e3
+        )?;
+        writeln!(
+            out,
+            "| ground-truth frame on the robot: yaw (mrad) | {:.2} | {:.2} |",
+            f.yaw_rad * 1e3,
+            fse.yaw_rad * 1e3
+        )?;
+    }
+    if let Some(after) = d.e_max_syst_after_m {
+        writeln!(
+            out,
+            "| E_max,syst of the laps after (mm) | {} | |",
+            mm(after)
+        )?;
+    }
     if let Some(c) = &d.correction {
         writeln!(out, "| wheelbase (mm) | {:.2} | |", c.wheelbase_m * 1e3)?;
         writeln!(

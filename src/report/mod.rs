@@ -50,7 +50,7 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
             let (e, se) = (&drive.errors, &drive.standard_errors);
             writeln!(
                 out,
-                "  drive-wide: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6} over {} stretches ({:.0} m){}",
+                "  drive-wide: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6} over {} stretches ({:.0} m){}{}",
                 e.e_d,
                 se.e_d,
                 e.e_b,
@@ -66,7 +66,13 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
                         after * 1e3
                     ),
                     _ => String::new(),
-                }
+                },
+                calibration
+                    .drive_on_laps
+                    .map_or_else(String::new, |f| format!(
+                        "; the laps' E_max,syst {:.1} mm after",
+                        f.e_max_syst_m * 1e3
+                    ))
             )?;
         }
         Err(reason) => writeln!(out, "  drive-wide: none, {reason}")?,

@@ -633,6 +633,8 @@ fn sample(
         pieces[cursor].state_at(t_ns, b_true)
     };
 
+    let [ox, oy, oyaw] = config.truth_offset;
+    let offset = pose2(ox, oy, oyaw);
     let encoder_times = sample_times(config.start_time_ns, end_ns, config.encoder_hz);
     let gt_times = sample_times(config.start_time_ns, end_ns, config.ground_truth_hz);
     let mut encoders = Vec::with_capacity(encoder_times.len());
@@ -663,6 +665,7 @@ fn sample(
         } else {
             let t_ns = gt_times[j];
             let (pose, _) = state_at(t_ns);
+            let pose = pose * offset;
             let noisy = pose2(
                 pose.translation.x + noise(config.ground_truth_noise_m, rng),
                 pose.translation.y + noise(config.ground_truth_noise_m, rng),

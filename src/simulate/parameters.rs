@@ -323,6 +323,10 @@ sim_parameters! {
     carry_back: bool = false; Any,
     /// How long carrying takes, s.
     carry_s: f64 = 5.0; Positive,
+    /// Where the ground truth's frame sits on the robot: x forward and y
+    /// to the left of the wheel axle's centre (m), yaw (rad); the ground
+    /// truth is `robot * offset` (a motion-capture body off the axle).
+    truth_offset: [f64; 3] = [0.0, 0.0, 0.0]; Any,
     /// Start pose in the world frame: x (m), y (m), heading (rad).
     start_pose: [f64; 3] = [0.0, 0.0, 0.0]; Any,
     /// Time of the first sample, ns since the Unix epoch.
