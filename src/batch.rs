@@ -21,6 +21,7 @@ use crate::{
     calibrate::exact::WheelErrors,
     calibrate::umbmark::Direction,
     calibrate::{self, CalibrateOptions, Calibration, Input},
+    config::RobotParams,
     input, output,
     output::annotated::ExportOptions,
     report::{self, json::Report, plots},
@@ -133,6 +134,9 @@ pub enum RunError {
     /// Its outputs could not be written.
     #[error(transparent)]
     Output(#[from] output::OutputError),
+    /// Its measured returns give no calibration.
+    #[error(transparent)]
+    Returns(#[from] calibrate::returns::ReturnsRunError),
 }
 
 /// Plans the runs of a batch: the recordings found among `paths` (see
@@ -256,6 +260,137 @@ fn write_outputs(
         output::write_file(&folder.join(name), bytes)?;
     }
     Ok((folder.join("report.json"), copies))
+}
+
+/// UMBmark of measured returns alone (`calibrate --returns FILE --robot
+/// ROBOT`), written as a run named after the file's stem.
+pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> RunResult {
+    let name = path.file_stem().map_or_else(
+        || "returns".to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    let folder = options.out.join(&name);
+    let mut row = RunRow {
+        name: name.clone(),
+        inputs: vec![path.to_path_buf()],
+        status: Status::Failed,
+        note: None,
+        laps_cw: 0,
+        laps_ccw: 0,
+        e_max_syst_m: None,
+        e_max_syst_after_m: None,
+        e_max_syst_after_loo_m: None,
+        held_out_after_m: None,
+        e_d: None,
+        e_b: None,
+        exact_e_s: None,
+        exact_e_max_syst_after_loo_m: None,
+        exact_refused: None,
+        wheel_noise_m: None,
+        share_inside_95: None,
+        drive: None,
+        drive_holdout_after_m: None,
+        drive_refused: None,
+        report: None,
+    };
+    let written = calibrate::returns::calibrate_returns(path, robot)
+        .map_err(RunError::from)
+        .and_then(|returns| {
+            write_returns(&returns, &name, &folder, robot, options)?;
+            Ok(returns)
+        });
+    match written {
+        Ok(returns) => {
+            let f = &returns.figures;
+            let c = &returns.correction;
+            row.status = Status::Ok;
+            row.laps_cw = f.cw.runs;
+            row.laps_ccw = f.ccw.runs;
+            row.e_max_syst_m = Some(f.e_max_syst_m);
+            row.e_d = Some(f.e_d);
+            row.e_b = Some(f.e_b);
+            row.report = Some(folder.join("report.json"));
+            let text = format!(
+                "{}\n  measured returns: {} cw, {} ccw\n  centres of gravity: cw ({:+.1}, {:+.1}) mm, ccw ({:+.1}, {:+.1}) mm\n  E_max,syst {:.1} mm (drive the square again with the correction to measure it after)\n  alpha {:.4} deg, beta {:.4} deg; E_d {:.6}, E_b {:.6}\n  corrected: wheelbase {:.2} mm, D_L {:.3} mm, D_R {:.3} mm (c_L {:.6}, c_R {:.6})\n  report: {}\n",
+                path.display(),
+                f.cw.runs,
+                f.ccw.runs,
+                f.cw.x_cg_m * 1e3,
+                f.cw.y_cg_m * 1e3,
+                f.ccw.x_cg_m * 1e3,
+                f.ccw.y_cg_m * 1e3,
+                f.e_max_syst_m * 1e3,
+                f.alpha_deg,
+                f.beta_deg,
+                f.e_d,
+                f.e_b,
+                c.wheelbase_m * 1e3,
+                c.left_wheel_diameter_m * 1e3,
+                c.right_wheel_diameter_m * 1e3,
+                c.c_l,
+                c.c_r,
+                folder.join("report.json").display()
+            );
+            let diagnostics = if returns.headings_measured {
+                Vec::new()
+            } else {
+                vec!["the returns file has no theta_rad for every row: the headings' figures are not known".to_string()]
+            };
+            RunResult {
+                row,
+                text,
+                diagnostics,
+                error: None,
+            }
+        }
+        Err(error) => {
+            row.note = Some(error.to_string());
+            RunResult {
+                row,
+                text: String::new(),
+                diagnostics: Vec::new(),
+                error: Some(Arc::new(error)),
+            }
+        }
+    }
+}
+
+/// Writes the outputs of UMBmark from measured returns into `folder`.
+fn write_returns(
+    returns: &calibrate::returns::ReturnsCalibration,
+    name: &str,
+    folder: &Path,
+    robot: &RobotParams,
+    options: &BatchOptions,
+) -> output::OutputResult<()> {
+    let path = &returns.source;
+    let report = Report::of_returns(returns);
+    let json = report.to_json();
+    let mut markdown = Vec::new();
+    report::markdown::render(&report, name, &mut markdown).expect("writing to a Vec");
+    let mut files = vec![("report.json", json.into_bytes()), ("report.md", markdown)];
+    let (controller, text) = report::controller::correction_file(
+        robot,
+        &returns.correction,
+        "UMBmark of the measured returns",
+        &options.controller_node,
+    );
+    files.push((controller, text.into_bytes()));
+    if let Some(svg) = plots::return_errors_svg(&report, &format!("{name}: measured returns")) {
+        let svg = svg.map_err(|source| output::OutputError::Render {
+            figure: "return-errors.svg".to_string(),
+            source,
+        })?;
+        files.push(("return-errors.svg", svg.into_bytes()));
+    }
+    for (file, _) in &files {
+        output::refuse_input(&folder.join(file), &[path.to_path_buf()])
+            .map_err(output::OutputError::from)?;
+    }
+    for (file, bytes) in &files {
+        output::write_file(&folder.join(file), bytes).map_err(output::OutputError::from)?;
+    }
+    Ok(())
 }
 
 /// Calibrates one run and writes its outputs.

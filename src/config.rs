@@ -200,6 +200,11 @@ pub struct RawParams {
 }
 
 impl RawParams {
+    /// Whether `key` was given.
+    pub fn has(&self, key: &str) -> bool {
+        self.values.contains_key(key)
+    }
+
     /// Adds the keys of a metadata record; they replace earlier values.
     pub fn add_metadata(&mut self, path: PathBuf, values: &BTreeMap<String, String>) {
         let source = Source::Metadata {

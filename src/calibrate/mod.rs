@@ -30,6 +30,7 @@ pub mod exact;
 pub mod figures;
 pub mod read_back;
 pub mod recording;
+pub mod returns;
 pub mod spill;
 mod truth;
 pub mod umbmark;

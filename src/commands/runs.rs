@@ -1,9 +1,12 @@
 //! What `calibrate` and `check` share: the batch's arguments, and the
 //! batch run with a progress bar on stderr, each run's summary on stdout.
 
-use std::{io::Write, path::PathBuf};
+use std::{
+    io::Write,
+    path::{Path, PathBuf},
+};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use umbmark::{
@@ -32,8 +35,14 @@ pub struct RunArgs {
     /// Recordings: MCAP files, or folders searched for them (a rosbag2
     /// folder is one recording). Each is calibrated on its own unless
     /// `--group` is given.
-    #[arg(required = true, value_name = "INPUT")]
+    #[arg(required_unless_present = "returns", value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
+    /// Measured return positions (CSV: `direction`, `x_m`, `y_m`, optionally
+    /// `lap`, `theta_rad`; where the robot stopped in the lap-start frame)
+    /// of a square test driven under the robot's own odometry, calibrated
+    /// without a recording; needs `--robot`.
+    #[arg(long, value_name = "FILE.csv")]
+    pub returns: Option<PathBuf>,
     /// Recordings of bump runs (extended UMBmark), compared with each run's bump-free laps.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub bumps: Vec<PathBuf>,
@@ -93,8 +102,11 @@ impl From<&RunArgs> for BatchOptions {
 /// stderr is a terminal); prints each run's summary to stdout and writes
 /// the batch summary.
 pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
-    let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
     let options = BatchOptions::from(args);
+    if let Some(returns) = &args.returns {
+        return run_returns(args, returns, &options);
+    }
+    let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
     let progress = if quiet {
         ProgressBar::hidden()
     } else {
@@ -126,6 +138,48 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
     if umbmark::interrupt::requested() {
         anyhow::bail!("interrupted: no summary written");
     }
+    batch::write_summary(&results, &args.out.out)?;
+    writeln!(
+        stdout,
+        "summary: {}",
+        args.out.out.join("summary.md").display()
+    )?;
+    Ok(results)
+}
+
+/// UMBmark of measured returns alone: one run, printed and summarised as
+/// the batch's runs are.
+fn run_returns(
+    args: &RunArgs,
+    returns: &Path,
+    options: &BatchOptions,
+) -> Result<Vec<batch::RunResult>> {
+    if !args.inputs.is_empty() {
+        anyhow::bail!(
+            "--returns with a recording is not supported yet: give the measured returns alone (with --robot), or the recording with its ground truth"
+        );
+    }
+    let Some(robot_file) = &args.input.robot else {
+        anyhow::bail!(
+            "--returns without a recording needs --robot FILE (wheelbase_m, wheel_diameter_m, square_side_m)"
+        );
+    };
+    let text = std::fs::read_to_string(robot_file)
+        .with_context(|| format!("cannot read {}", robot_file.display()))?;
+    let mut raw = umbmark::config::RawParams::default();
+    raw.add_toml(robot_file.clone(), &text)?;
+    // Counts per revolution do not enter measured returns.
+    let robot = raw.resolve((!raw.has("ticks_per_rev")).then_some(f64::NAN))?;
+    let result = batch::run_returns(returns, &robot, options);
+    let mut stdout = std::io::stdout().lock();
+    match &result.error {
+        Some(error) => eprintln!("error: {error}"),
+        None => stdout.write_all(result.text.as_bytes())?,
+    }
+    for line in &result.diagnostics {
+        eprintln!("warning: {}: {line}", result.row.name);
+    }
+    let results = vec![result];
     batch::write_summary(&results, &args.out.out)?;
     writeln!(
         stdout,

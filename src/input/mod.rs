@@ -14,6 +14,7 @@ mod decode;
 mod peek;
 mod protobuf;
 mod rank;
+pub mod returns;
 pub mod ros2;
 mod scan;
 mod select;

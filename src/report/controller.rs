@@ -66,6 +66,18 @@ pub fn parameter_file(
     )
 }
 
+/// `controller.yaml` of a correction that did not come from a recording
+/// (UMBmark of measured returns).
+pub fn correction_file(
+    robot: &RobotParams,
+    correction: &Correction,
+    from: &str,
+    node: &str,
+) -> (&'static str, String) {
+    let name = "controller.yaml";
+    (name, parameter_file(robot, correction, from, node, name))
+}
+
 /// `controller.yaml` (the correction applied: UMBmark's, or without laps
 /// the drive-wide calibration's) and `controller-exact.yaml` (the exact
 /// calibration's, E_s included: of the laps when they give one, else of the

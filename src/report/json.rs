@@ -9,6 +9,8 @@ use crate::{
     calibrate::drive::{DriveError, FrameOffset, Holdout, LeftOut, MotionShares, Robust},
     calibrate::exact::{ExactError, WheelErrors},
     calibrate::figures::HeldOut,
+    calibrate::returns::ReturnsCalibration,
+    calibrate::umbmark::Figures,
     calibrate::umbmark::{
         Correction, Direction, DirectionFigures, ErrorKind, Nonsystematic, ReturnError, Rotations,
         Scatter,
@@ -422,6 +424,25 @@ pub struct UmbmarkReport {
     pub rotations: Rotations,
 }
 
+impl UmbmarkReport {
+    fn of(f: &Figures) -> Self {
+        Self {
+            cw: f.cw,
+            ccw: f.ccw,
+            e_max_syst_m: f.e_max_syst_m,
+            alpha_deg: f.alpha_deg,
+            beta_deg: f.beta_deg,
+            alpha_y_deg: f.alpha_y_deg,
+            beta_y_deg: f.beta_y_deg,
+            radius_m: f.radius_m,
+            e_d: f.e_d,
+            e_b: f.e_b,
+            error_type: f.error_type,
+            rotations: f.rotations,
+        }
+    }
+}
+
 /// Figures after correction.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AfterReport {
@@ -529,23 +550,7 @@ impl Report {
                 .iter()
                 .map(SkippedReport::of)
                 .collect(),
-            umbmark: umbmark.map(|u| {
-                let f = &u.figures;
-                UmbmarkReport {
-                    cw: f.cw,
-                    ccw: f.ccw,
-                    e_max_syst_m: f.e_max_syst_m,
-                    alpha_deg: f.alpha_deg,
-                    beta_deg: f.beta_deg,
-                    alpha_y_deg: f.alpha_y_deg,
-                    beta_y_deg: f.beta_y_deg,
-                    radius_m: f.radius_m,
-                    e_d: f.e_d,
-                    e_b: f.e_b,
-                    error_type: f.error_type,
-                    rotations: f.rotations,
-                }
-            }),
+            umbmark: umbmark.map(|u| UmbmarkReport::of(&u.figures)),
             umbmark_refused: calibration.umbmark.as_ref().err().cloned(),
             correction: calibration.correction(),
             correction_from: if umbmark.is_some() {
@@ -589,6 +594,67 @@ impl Report {
                 .iter()
                 .map(Diagnostic::notice)
                 .collect(),
+        }
+    }
+
+    /// The report of UMBmark from measured returns alone: the figures and
+    /// the correction; nothing after correction (the robot has to drive
+    /// the square again for that), no exact or drive-wide calibration.
+    pub fn of_returns(returns: &ReturnsCalibration) -> Self {
+        let none = |why: &str| Some(why.to_string());
+        Self {
+            schema_version: SCHEMA_VERSION,
+            input: vec![returns.source.clone()],
+            sources: Vec::new(),
+            robot: robot_report(&returns.robot, returns.square_side_m, false),
+            laps: returns
+                .returns
+                .iter()
+                .enumerate()
+                .map(|(i, (direction, error))| LapReport {
+                    index: i + 1,
+                    input: returns.source.clone(),
+                    direction: *direction,
+                    bumps: false,
+                    start_time_ns: 0,
+                    end_time_ns: 0,
+                    rest_before_ns: 0,
+                    rest_after_ns: 0,
+                    error: *error,
+                    error_after: None,
+                    legs_m: [f64::NAN; 4],
+                    turns_deg: [f64::NAN; 4],
+                    heading_correction_deg: 0.0,
+                    settled: Settled::default(),
+                    ellipse_95: None,
+                    spread: None,
+                })
+                .collect(),
+            skipped: Vec::new(),
+            umbmark: Some(UmbmarkReport::of(&returns.figures)),
+            umbmark_refused: None,
+            correction: returns.correction,
+            correction_from: "umbmark".to_string(),
+            after_correction: None,
+            honest: None,
+            nonsystematic: None,
+            exact: ExactReport {
+                refused: none("measured returns alone: no path to fit"),
+                ..ExactReport::default()
+            },
+            random_error: None,
+            drive: DriveReport {
+                refused: none("measured returns alone: no drive recorded"),
+                ..DriveReport::default()
+            },
+            warnings: if returns.headings_measured {
+                Vec::new()
+            } else {
+                vec![Notice {
+                    code: "headings_not_measured".to_string(),
+                    message: "the returns file has no theta_rad for every row: the headings' figures (mean eps_theta) are not known".to_string(),
+                }]
+            },
         }
     }
 

@@ -33,6 +33,7 @@ pub fn render(report: &Report, name: &str, out: &mut impl Write) -> io::Result<(
             random_error(report, out)?;
             centres(&umbmark, out)?;
         }
+        (Some(u), None, _) => returns_only(report, u, out)?,
         _ => {
             no_umbmark(report, out)?;
             drive(report, out)?;
@@ -72,6 +73,48 @@ fn parameter_rows(report: &Report, out: &mut impl Write) -> io::Result<()> {
         c.right_wheel_diameter_m * 1e3
     )?;
     writeln!(out, "| c_L, c_R | 1, 1 | {:.6}, {:.6} |\n", c.c_l, c.c_r)
+}
+
+/// UMBmark from measured returns alone: the figures and the correction
+/// (what it does shows when the robot drives the square again).
+fn returns_only(report: &Report, u: &UmbmarkReport, out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "## Result\n")?;
+    writeln!(
+        out,
+        "From measured returns: the robot drove the square under its own odometry; \
+         each row is where it stopped. Drive the square again with the corrected \
+         parameters to measure E_max,syst after correction.\n"
+    )?;
+    writeln!(out, "| | nominal | corrected |")?;
+    writeln!(out, "|---|---:|---:|")?;
+    writeln!(out, "| E_max,syst (mm) | {} | |", mm(u.e_max_syst_m))?;
+    parameter_rows(report, out)?;
+    writeln!(
+        out,
+        "E_d = {:.6}, E_b = {:.6}; error type {}; alpha {:.4} deg, beta {:.4} deg.\n",
+        u.e_d,
+        u.e_b,
+        error_kind_label(u.error_type),
+        u.alpha_deg,
+        u.beta_deg
+    )?;
+    writeln!(out, "## Centres of gravity\n")?;
+    writeln!(
+        out,
+        "| direction | runs | x_cg (mm) | y_cg (mm) | r_cg (mm) |"
+    )?;
+    writeln!(out, "|---|---:|---:|---:|---:|")?;
+    for (direction, f) in [(Direction::Cw, &u.cw), (Direction::Ccw, &u.ccw)] {
+        writeln!(
+            out,
+            "| {direction} | {} | {} | {} | {} |",
+            f.runs,
+            mm(f.x_cg_m),
+            mm(f.y_cg_m),
+            mm(f.r_cg_m)
+        )?;
+    }
+    writeln!(out)
 }
 
 /// A run without UMBmark: why, and the drive-wide correction.

@@ -102,18 +102,29 @@ fn figure(
 /// The return positions of every bump-free lap before and after correction,
 /// in mm, with the centres of gravity; none for a report without UMBmark.
 pub fn return_errors_svg(report: &Report, title: &str) -> Option<PlotResult<String>> {
-    let (Some(u), Some(a)) = (&report.umbmark, &report.after_correction) else {
-        return None;
-    };
-    Some(return_errors(report, u, a, title))
+    let u = report.umbmark.as_ref()?;
+    Some(return_errors(
+        report,
+        u,
+        report.after_correction.as_ref(),
+        title,
+    ))
 }
 
 fn return_errors(
     report: &Report,
     u: &crate::report::json::UmbmarkReport,
-    a: &crate::report::json::AfterReport,
+    after: Option<&crate::report::json::AfterReport>,
     title: &str,
 ) -> PlotResult<String> {
+    // Without figures after correction (measured returns alone), only the
+    // returns as measured, and the ellipses about the centres before.
+    let as_measured = crate::report::json::AfterReport {
+        e_max_syst_m: u.e_max_syst_m,
+        cw: u.cw,
+        ccw: u.ccw,
+    };
+    let a = after.unwrap_or(&as_measured);
     let laps: Vec<_> = report.laps.iter().filter(|l| !l.bumps).collect();
     let mm = |e: &crate::calibrate::umbmark::ReturnError| (e.x_m * 1e3, e.y_m * 1e3);
     let positions = |d: Direction, after: bool| -> Vec<(f64, f64)> {
@@ -145,7 +156,8 @@ fn return_errors(
             false,
         ),
     ];
-    let centres = [
+    let series: Vec<_> = series.into_iter().filter(|s| !s.1.is_empty()).collect();
+    let mut centres = vec![
         (
             centre(&u.cw),
             CW,
@@ -156,17 +168,21 @@ fn return_errors(
             CCW,
             format!("ccw c.g. before: r = {:.1} mm", u.ccw.r_cg_m * 1e3),
         ),
-        (
-            centre(&a.cw),
-            CW,
-            format!("cw c.g. after: r = {:.1} mm", a.cw.r_cg_m * 1e3),
-        ),
-        (
-            centre(&a.ccw),
-            CCW,
-            format!("ccw c.g. after: r = {:.1} mm", a.ccw.r_cg_m * 1e3),
-        ),
     ];
+    if after.is_some() {
+        centres.extend([
+            (
+                centre(&a.cw),
+                CW,
+                format!("cw c.g. after: r = {:.1} mm", a.cw.r_cg_m * 1e3),
+            ),
+            (
+                centre(&a.ccw),
+                CCW,
+                format!("ccw c.g. after: r = {:.1} mm", a.ccw.r_cg_m * 1e3),
+            ),
+        ]);
+    }
     let extent = series
         .iter()
         .flat_map(|s| s.1.iter().copied())

@@ -14,6 +14,7 @@ mod independent;
 mod properties;
 mod real;
 mod rest_to_rest;
+mod returns;
 mod ros2;
 mod ros2_robot;
 mod uncertainty;
