@@ -293,12 +293,13 @@ pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> 
         drive_refused: None,
         report: None,
     };
-    let written = calibrate::returns::calibrate_returns(path, robot)
-        .map_err(RunError::from)
-        .and_then(|returns| {
-            write_returns(&returns, &name, &folder, robot, options)?;
-            Ok(returns)
-        });
+    let written = match calibrate::returns::calibrate_returns(path, robot) {
+        Ok(returns) => match write_returns(&returns, &name, &folder, robot, options) {
+            Ok(()) => Ok(returns),
+            Err(error) => Err(RunError::from(error)),
+        },
+        Err(error) => Err(RunError::from(error)),
+    };
     match written {
         Ok(returns) => {
             let f = &returns.figures;
