@@ -61,3 +61,56 @@ fn exact_calibration_recovers_the_independent_simulators_errors() {
         assert_abs_diff_eq!(e.e_s, 1.0, epsilon = 1e-4);
     }
 }
+
+/// Ordinary driving from the independent simulator (open-loop manoeuvres
+/// integrated in 1 ms steps, slip on each, a motion-capture body off the
+/// axle, ground-truth noise): no laps, so no UMBmark, and the drive-wide
+/// calibration finds the errors it drove with and the body's place.
+#[test]
+fn the_drive_wide_calibration_recovers_the_independent_drive() {
+    let dir = common::fixture("independent");
+    let expected: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.join("independent-drive.expected.json")).unwrap(),
+    )
+    .unwrap();
+    let truth = &expected["parameters"];
+    let calibration = common::calibrate(&dir.join("independent-drive.mcap"));
+    assert!(calibration.umbmark.is_err());
+    let drive = calibration
+        .drive
+        .as_ref()
+        .expect("a drive-wide calibration");
+    let (e, se) = (drive.errors, drive.standard_errors);
+    let offset: Vec<f64> = truth["truth_offset"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let (f, fse) = (drive.frame, drive.frame_standard_errors);
+    for (what, fitted, se, true_value) in [
+        ("E_d", e.e_d, se.e_d, truth["e_d"].as_f64().unwrap()),
+        ("E_b", e.e_b, se.e_b, truth["e_b"].as_f64().unwrap()),
+        ("E_s", e.e_s, se.e_s, truth["e_s"].as_f64().unwrap()),
+        ("frame x", f.x_m, fse.x_m, offset[0]),
+        ("frame y", f.y_m, fse.y_m, offset[1]),
+        ("frame yaw", f.yaw_rad, fse.yaw_rad, offset[2]),
+    ] {
+        assert!(
+            (fitted - true_value).abs() < 4.0 * se,
+            "{what}: {fitted} ± {se} against {true_value}"
+        );
+    }
+    for (what, fitted, true_value) in [
+        ("E_d", e.e_d, truth["e_d"].as_f64().unwrap()),
+        ("E_b", e.e_b, truth["e_b"].as_f64().unwrap()),
+        ("E_s", e.e_s, truth["e_s"].as_f64().unwrap()),
+    ] {
+        assert!(
+            (fitted / true_value - 1.0).abs() < 0.004,
+            "{what}: {fitted} against {true_value}"
+        );
+    }
+    let holdout = &drive.holdout;
+    assert!(holdout.after_m.unwrap() < 0.5 * holdout.before_m.unwrap());
+}

@@ -140,7 +140,10 @@ def check_new_messages(source, written, report, closer):
                             if loops:
                                 lap_ellipses[int(e.id[4:])] = [(p.x, p.y) for p in loops[-1].points]
                 else:
-                    check(abs(decoded.e_d - report["umbmark"]["e_d"]) < 1e-15
+                    e_d = report["umbmark"]["e_d"] if report["umbmark"] else 0.0
+                    drive_e_d = (report["drive"]["errors"] or {}).get("e_d", 0.0)
+                    check(abs(decoded.e_d - e_d) < 1e-15
+                          and abs(decoded.drive_e_d - drive_e_d) < 1e-15
                           and abs(decoded.wheelbase_m - report["correction"]["wheelbase_m"]) < 1e-15,
                           f"{name}: calibration message")
             elif schema.name == "foxglove.PoseInFrame" and channel.topic not in NEW:
@@ -167,8 +170,11 @@ def check_new_messages(source, written, report, closer):
         if end in odometry["/umbmark/odometry/corrected"]:
             check(math.dist(centre, odometry["/umbmark/odometry/corrected"][end]) < 1e-6,
                   f"{name}: lap {lap['index']} ellipse not at the corrected odometry's end")
-    check(scene_ids >= {f"lap-{lap['index']}" for lap in laps} | {"centres-of-gravity"}, f"{name}: scene entities {scene_ids}")
+    centres = {"centres-of-gravity"} if report["umbmark"] else set()
+    check(scene_ids >= {f"lap-{lap['index']}" for lap in laps} | centres, f"{name}: scene entities {scene_ids}")
     raw, corrected = odometry["/umbmark/odometry/raw"], odometry["/umbmark/odometry/corrected"]
+    if not report["umbmark"]:
+        check_drive_odometry(name, truth, raw, corrected)
     for lap in laps:
         end = lap["end_time_ns"]
         check(end in raw and end in corrected, f"{name}: no odometry at lap {lap['index']}'s end")
@@ -189,11 +195,31 @@ def check_new_messages(source, written, report, closer):
           f"{ellipses} end ellipses match the report's")
 
 
+def check_drive_odometry(name, truth, raw, corrected):
+    """Without laps, the odometry written back runs from the first
+    ground-truth pose over the whole drive: the corrected one (the
+    drive-wide calibration's) must stay closer to the truth than the raw."""
+    import bisect
+    times = sorted(raw)
+    check(times == sorted(corrected) and len(times) > 100, f"{name}: odometry streams")
+
+    def at(stream, t):
+        i = bisect.bisect_right(times, t) - 1
+        return stream[times[max(i, 0)]]
+
+    samples = truth[:: max(1, len(truth) // 200)]
+    d_raw = sum(math.dist(at(raw, t), pose[:2]) for t, pose in samples) / len(samples)
+    d_corrected = sum(math.dist(at(corrected, t), pose[:2]) for t, pose in samples) / len(samples)
+    check(d_corrected < 0.5 * d_raw, f"{name}: corrected odometry {d_corrected} m from the truth, raw {d_raw} m")
+    print(f"{name}: no laps; over the drive the raw odometry is {d_raw:.3f} m from the truth on average, "
+          f"the corrected {d_corrected:.3f} m")
+
+
 def main(binary):
     f = ROOT / "fixtures"
     for name in ("umbmark-clean.mcap", "umbmark-short.mcap", "umbmark-between-samples.mcap",
                  "independent/independent-chunked.mcap", "independent/independent-unindexed.mcap",
-                 "independent/independent-between-samples.mcap"):
+                 "independent/independent-between-samples.mcap", "independent/independent-drive.mcap"):
         check_output(binary, [f / name])
     # Slip scatters these laps by more than the systematic error of some of
     # them (as in the paper's own runs): the distances must match the report,
