@@ -57,10 +57,7 @@ fn run(seed: u64, seconds: f64, noisy: bool) -> Outcome {
         config.slip_per_turn = 0.005;
     }
     let sim = simulate(&config).expect("a valid configuration");
-    let data = DriveData {
-        encoders: sim.encoders,
-        truth: sim.ground_truth,
-    };
+    let data = DriveData::new(sim.encoders, sim.ground_truth);
     let fit = drive::calibrate(
         &sim.robot,
         &[data],

@@ -111,6 +111,35 @@ pub struct RunRow {
     pub report: Option<PathBuf>,
 }
 
+impl RunRow {
+    /// The row of a run that gave no figure.
+    fn failed(name: String, inputs: Vec<PathBuf>, note: Option<String>) -> Self {
+        Self {
+            name,
+            inputs,
+            status: Status::Failed,
+            note,
+            laps_cw: 0,
+            laps_ccw: 0,
+            e_max_syst_m: None,
+            e_max_syst_after_m: None,
+            e_max_syst_after_loo_m: None,
+            held_out_after_m: None,
+            e_d: None,
+            e_b: None,
+            exact_e_s: None,
+            exact_e_max_syst_after_loo_m: None,
+            exact_refused: None,
+            wheel_noise_m: None,
+            share_inside_95: None,
+            drive: None,
+            drive_holdout_after_m: None,
+            drive_refused: None,
+            report: None,
+        }
+    }
+}
+
 /// What a run gave.
 #[derive(Debug, Clone)]
 pub struct RunResult {
@@ -270,29 +299,7 @@ pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> 
         |s| s.to_string_lossy().into_owned(),
     );
     let folder = options.out.join(&name);
-    let mut row = RunRow {
-        name: name.clone(),
-        inputs: vec![path.to_path_buf()],
-        status: Status::Failed,
-        note: None,
-        laps_cw: 0,
-        laps_ccw: 0,
-        e_max_syst_m: None,
-        e_max_syst_after_m: None,
-        e_max_syst_after_loo_m: None,
-        held_out_after_m: None,
-        e_d: None,
-        e_b: None,
-        exact_e_s: None,
-        exact_e_max_syst_after_loo_m: None,
-        exact_refused: None,
-        wheel_noise_m: None,
-        share_inside_95: None,
-        drive: None,
-        drive_holdout_after_m: None,
-        drive_refused: None,
-        report: None,
-    };
+    let mut row = RunRow::failed(name.clone(), vec![path.to_path_buf()], None);
     let written = match calibrate::returns::calibrate_returns(path, robot) {
         Ok(returns) => match write_returns(&returns, &name, &folder, robot, options) {
             Ok(()) => Ok(returns),
@@ -398,29 +405,7 @@ fn write_returns(
 pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
     let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
     let failed = |error: RunError| RunResult {
-        row: RunRow {
-            name: run.name.clone(),
-            inputs: inputs.clone(),
-            status: Status::Failed,
-            note: Some(error.to_string()),
-            laps_cw: 0,
-            laps_ccw: 0,
-            e_max_syst_m: None,
-            e_max_syst_after_m: None,
-            e_max_syst_after_loo_m: None,
-            held_out_after_m: None,
-            e_d: None,
-            e_b: None,
-            exact_e_s: None,
-            exact_e_max_syst_after_loo_m: None,
-            exact_refused: None,
-            wheel_noise_m: None,
-            share_inside_95: None,
-            drive: None,
-            drive_holdout_after_m: None,
-            drive_refused: None,
-            report: None,
-        },
+        row: RunRow::failed(run.name.clone(), inputs.clone(), Some(error.to_string())),
         text: String::new(),
         diagnostics: Vec::new(),
         error: Some(Arc::new(error)),

@@ -250,7 +250,7 @@ fn noise(value: Option<f64>) -> Result<f64, String> {
 }
 
 /// Every threshold, in the order verdicts, flags and the README list them.
-pub const THRESHOLDS: [Threshold; 11] = [
+pub const THRESHOLDS: [Threshold; 12] = [
     Threshold {
         key: "max_e_max_syst_m",
         unit: "M",
@@ -286,6 +286,22 @@ pub const THRESHOLDS: [Threshold; 11] = [
                 || missing("leave-one-out figure (fewer than 2 laps a direction)"),
                 Ok,
             )
+        },
+        counted: None,
+    },
+    Threshold {
+        key: "max_drive_holdout_after_m",
+        unit: "M",
+        what: "held-out RMS position error per 10 m of the drive-wide calibration (m)",
+        fails_when: "the drive-wide calibration's RMS position error over held-out 10 m stretches > limit (m)",
+        bound: Bound::AtMost,
+        range: Range::NonNegative,
+        read: |row| {
+            row.drive_holdout_after_m.ok_or_else(|| {
+                row.drive_refused.clone().unwrap_or_else(|| {
+                    "the run has no held-out 10 m stretch of the drive".to_string()
+                })
+            })
         },
         counted: None,
     },

@@ -10,7 +10,7 @@
 //! The drive is cut into stretches of about [`DriveOptions::stretch_m`] of
 //! wheel travel, or ending where the robot comes to rest; the residual of a
 //! stretch is its dead-reckoned motion minus the ground truth's (the exact
-//! fit's residual, [`exact::track_residuals`]). Before that, the ground
+//! fit's residual). Before that, the ground
 //! truth is checked against the nominal odometry sample by sample: a pose
 //! that moves far more than the wheels allow (a localiser's correction, a
 //! glitch), ground truth that moves while the wheels stand still (the
@@ -36,7 +36,11 @@ use crate::{
 };
 
 /// One recording's drive: its cleaned encoder samples and its ground truth,
-/// each by time.
+/// each by time. Held in memory while the recording streams, so each is
+/// bounded: past [`MAX_ENCODER_SAMPLES`] (or [`MAX_TRUTH_POSES`]) every
+/// other sample kept is dropped and from then on one in twice as many is
+/// kept (a 100 Hz hour keeps its rate; a 1 kHz day is thinned to tens of
+/// hertz, which the exact arcs of the dead reckoning follow).
 #[derive(Debug, Clone, Default)]
 pub struct DriveData {
     /// Encoder samples, cleaned, by time.
@@ -44,9 +48,67 @@ pub struct DriveData {
     /// Ground-truth poses, by time (the poses measured at once where the
     /// source has such).
     pub truth: Vec<PoseSample>,
+    encoders_seen: u64,
+    encoder_stride: u64,
+    truth_seen: u64,
+    truth_stride: u64,
+}
+
+/// Most encoder samples a recording's drive holds (10 MB).
+pub const MAX_ENCODER_SAMPLES: usize = 400_000;
+/// Most ground-truth poses a recording's drive holds (12 MB).
+pub const MAX_TRUTH_POSES: usize = 200_000;
+
+/// Keeps one in `stride` of the items offered, halving the kept ones and
+/// doubling the stride whenever `max` are held.
+fn keep_thinned<T>(items: &mut Vec<T>, seen: &mut u64, stride: &mut u64, item: T, max: usize) {
+    let every = (*stride).max(1);
+    if (*seen).is_multiple_of(every) {
+        items.push(item);
+        if items.len() >= max {
+            let mut index = 0;
+            items.retain(|_| {
+                index += 1;
+                index % 2 == 1
+            });
+            *stride = every * 2;
+        }
+    }
+    *seen += 1;
 }
 
 impl DriveData {
+    /// The drive of these samples, thinned and settled as when streamed.
+    pub fn new(encoders: Vec<EncoderSample>, truth: Vec<PoseSample>) -> Self {
+        let mut data = Self::default();
+        encoders.into_iter().for_each(|s| data.push_encoder(s));
+        truth.into_iter().for_each(|p| data.push_truth(p));
+        data.settle();
+        data
+    }
+
+    /// Adds a cleaned encoder sample (in time order).
+    pub fn push_encoder(&mut self, sample: EncoderSample) {
+        keep_thinned(
+            &mut self.encoders,
+            &mut self.encoders_seen,
+            &mut self.encoder_stride,
+            sample,
+            MAX_ENCODER_SAMPLES,
+        );
+    }
+
+    /// Adds a ground-truth pose.
+    pub fn push_truth(&mut self, pose: PoseSample) {
+        keep_thinned(
+            &mut self.truth,
+            &mut self.truth_seen,
+            &mut self.truth_stride,
+            pose,
+            MAX_TRUTH_POSES,
+        );
+    }
+
     /// Puts the ground truth in order of time, one pose per time, and keeps
     /// the poses measured at once when the source has such (a TF chain's
     /// poses between its slow link's samples are interpolated).
@@ -56,6 +118,13 @@ impl DriveData {
         let measured = |s: &PoseSample| s.measured_ns == [s.time_ns; 2];
         if self.truth.iter().filter(|s| measured(s)).count() >= 2 {
             self.truth.retain(measured);
+        }
+        if self.encoder_stride > 1 || self.truth_stride > 1 {
+            log::info!(
+                "drive held at one encoder sample in {} and one ground-truth pose in {}",
+                self.encoder_stride.max(1),
+                self.truth_stride.max(1)
+            );
         }
     }
 }
@@ -1118,13 +1187,7 @@ mod tests {
 
     fn drive(config: &SimConfig) -> (RobotParams, DriveData) {
         let sim = simulate(config).unwrap();
-        (
-            sim.robot,
-            DriveData {
-                encoders: sim.encoders,
-                truth: sim.ground_truth,
-            },
-        )
+        (sim.robot, DriveData::new(sim.encoders, sim.ground_truth))
     }
 
     fn ordinary(seconds: f64) -> SimConfig {
@@ -1144,6 +1207,28 @@ mod tests {
             fitted.e_b / truth.1 - 1.0,
             fitted.e_s / truth.2 - 1.0,
         ]
+    }
+
+    #[test]
+    fn long_drives_are_thinned_to_a_bounded_size() {
+        let mut data = DriveData::default();
+        for k in 0..(3 * MAX_ENCODER_SAMPLES as i64) {
+            data.push_encoder(EncoderSample {
+                time_ns: k,
+                left_ticks: k,
+                right_ticks: k,
+            });
+        }
+        assert!(data.encoders.len() < MAX_ENCODER_SAMPLES);
+        // Evenly spaced, from the first.
+        assert_eq!(data.encoders[0].time_ns, 0);
+        let step = data.encoders[1].time_ns - data.encoders[0].time_ns;
+        assert!(
+            data.encoders
+                .windows(2)
+                .all(|w| w[1].time_ns - w[0].time_ns == step)
+        );
+        assert_eq!(step, 4);
     }
 
     #[test]

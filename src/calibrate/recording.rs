@@ -203,14 +203,14 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
         Sample::Pose(pose) => {
             first_truth.get_or_insert(pose.pose_in_world);
             if !bumps {
-                drive.truth.push(pose);
+                drive.push_truth(pose);
             }
             laps.truth.push(pose);
         }
         Sample::Encoder(encoder) => {
             for sample in cleaner.push(encoder) {
                 if !bumps {
-                    drive.encoders.push(sample);
+                    drive.push_encoder(sample);
                 }
                 laps.push(sample);
             }
@@ -219,7 +219,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let (rest, clean) = cleaner.finish();
     for sample in rest {
         if !bumps {
-            drive.encoders.push(sample);
+            drive.push_encoder(sample);
         }
         laps.push(sample);
     }

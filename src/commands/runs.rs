@@ -138,12 +138,17 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
     if umbmark::interrupt::requested() {
         anyhow::bail!("interrupted: no summary written");
     }
-    batch::write_summary(&results, &args.out.out)?;
-    writeln!(
-        stdout,
-        "summary: {}",
-        args.out.out.join("summary.md").display()
-    )?;
+    write_summary(results, &args.out.out, &mut stdout)
+}
+
+/// Writes the batch summary and says where it is.
+fn write_summary(
+    results: Vec<batch::RunResult>,
+    out: &Path,
+    stdout: &mut impl Write,
+) -> Result<Vec<batch::RunResult>> {
+    batch::write_summary(&results, out)?;
+    writeln!(stdout, "summary: {}", out.join("summary.md").display())?;
     Ok(results)
 }
 
@@ -179,14 +184,7 @@ fn run_returns(
     for line in &result.diagnostics {
         eprintln!("warning: {}: {line}", result.row.name);
     }
-    let results = vec![result];
-    batch::write_summary(&results, &args.out.out)?;
-    writeln!(
-        stdout,
-        "summary: {}",
-        args.out.out.join("summary.md").display()
-    )?;
-    Ok(results)
+    write_summary(vec![result], &args.out.out, &mut stdout)
 }
 
 pub(super) fn run_outcome(results: &[batch::RunResult]) -> Outcome {
