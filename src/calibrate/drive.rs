@@ -2,23 +2,25 @@
 //!
 //! In: the robot's nominal parameters and, per recording, its cleaned
 //! encoder samples and its ground truth along the path ([`DriveData`]).
-//! Out: a [`DriveCalibration`] (`E_d`, `E_b`, `E_s` with block standard
-//! errors, what was left out and down-weighted, the kinds of motion, and
-//! held-out errors per stretch length), or why the drive cannot give one
-//! ([`DriveError`]).
+//! Out: a [`DriveCalibration`] (`E_d`, `E_b`, `E_s` and the ground truth's
+//! frame on the robot, with block standard errors; what was left out and
+//! down-weighted, the kinds of motion, and held-out errors per stretch
+//! length), or why the drive cannot give one ([`DriveError`]).
 //!
-//! The drive is cut into stretches of about [`DriveOptions::stretch_m`] of
-//! wheel travel, or ending where the robot comes to rest; the residual of a
-//! stretch is its dead-reckoned motion minus the ground truth's (the exact
-//! fit's residual). Before that, the ground
-//! truth is checked against the nominal odometry sample by sample: a pose
-//! that moves far more than the wheels allow (a localiser's correction, a
-//! glitch), ground truth that moves while the wheels stand still (the
-//! robot carried) and a gap longer than [`DriveOptions::max_gap_ns`] end a
-//! chain of stretches; the next starts after them. Those are left out and
-//! counted. The fit is iteratively reweighted least squares with Huber's
-//! weights on each stretch's residual, so a slip or a glitch that passed
-//! the checks cannot steer it; the stretches are then dealt, in time order,
+//! The ground truth is first checked against the nominal odometry pose by
+//! pose: a pose that moves far more than the wheels allow (a localiser's
+//! correction, a glitch), ground truth that moves while the wheels stand
+//! still (the robot carried) and a gap longer than
+//! [`DriveOptions::max_gap_ns`] end a chain; the next starts after them.
+//! Those are left out and counted. Each chain is cut into stretches of
+//! about [`DriveOptions::stretch_m`] of wheel travel, or ending where the
+//! robot comes to rest; the residual of a stretch is its dead-reckoned
+//! motion minus the robot's true one (the ground truth's, moved from the
+//! tracked body to the axle by the fitted [`FrameOffset`]). The fit is
+//! Gauss-Newton over each stretch's linearisation in the six unknowns,
+//! with Huber's weights on each stretch's residual (reweighted on the
+//! linearisation until they settle), so a slip or a glitch that passed
+//! the checks cannot steer it. The stretches are then dealt, in time order,
 //! into contiguous blocks, and each block is left out in turn: the spread
 //! of those fits gives the standard errors (correlated errors stay within a
 //! block), and each fit, judged on the block it left out, gives the
