@@ -22,9 +22,13 @@ pub struct CorrectArgs {
     #[arg(long, value_name = "REPORT.json")]
     pub calibration: PathBuf,
     /// Apply the report's exact calibration (E_d, E_b and E_s) instead of
-    /// UMBmark's correction.
-    #[arg(long)]
+    /// the correction it applied.
+    #[arg(long, conflicts_with = "drive")]
     pub exact: bool,
+    /// Apply the report's drive-wide calibration (E_d, E_b and E_s of the
+    /// whole drive) instead of the correction it applied.
+    #[arg(long)]
+    pub drive: bool,
     /// Recordings to correct: MCAP files, or folders searched for them (a
     /// rosbag2 folder is one recording); each gets
     /// `<out>/<stem>/<stem>.umbmark.mcap`.
@@ -53,6 +57,18 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
                 args.calibration.display(),
                 report
                     .exact
+                    .refused
+                    .as_deref()
+                    .unwrap_or("it was written by an older umbmark")
+            )
+        })?
+    } else if args.drive {
+        report.drive.correction.with_context(|| {
+            format!(
+                "{} has no drive-wide calibration: {}",
+                args.calibration.display(),
+                report
+                    .drive
                     .refused
                     .as_deref()
                     .unwrap_or("it was written by an older umbmark")

@@ -135,3 +135,34 @@ fn square_laps_get_both_umbmark_and_the_drive_wide_calibration() {
     }
     assert!((umbmark.figures.e_b - e.e_b).abs() < 2e-3);
 }
+
+#[test]
+fn correct_applies_the_drive_wide_calibration_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = common::fixture("reports/report-v1.json");
+    // An old report has no drive-wide calibration: refused with the reason.
+    let output = common::umbmark(&[
+        "correct",
+        "--calibration",
+        report.to_str().unwrap(),
+        "--drive",
+        common::fixture("umbmark-clean.mcap").to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    common::assert_exit(&output, 1);
+    assert!(
+        text(&output.stderr).contains("has no drive-wide calibration"),
+        "{}",
+        text(&output.stderr)
+    );
+    let output = common::umbmark(&[
+        "correct",
+        "--calibration",
+        report.to_str().unwrap(),
+        "--drive",
+        "--exact",
+        common::fixture("umbmark-clean.mcap").to_str().unwrap(),
+    ]);
+    common::assert_exit(&output, 2);
+}
