@@ -137,6 +137,14 @@ pub struct DriveOptions {
     /// Wheel travel (mean of both wheels' distances) after which a stretch
     /// ends, m.
     pub stretch_m: f64,
+    /// Length a stretch's heading residual is weighted by, m: a heading
+    /// error at a stretch's end moves the position by this much per radian
+    /// over the next half stretch. (The wheels' share of the heading, b/2,
+    /// which the fit of laps uses, makes heading errors cheap for a small
+    /// robot: on the real sets the fit then traded them for position
+    /// residuals, and the heading errors carried into the later stretches;
+    /// see ACCURACY.md.)
+    pub heading_weight_m: f64,
     /// Least wheel travel of a stretch that ends at a rest, m.
     pub min_stretch_m: f64,
     /// Longest time between two ground-truth poses inside a stretch, ns.
@@ -177,6 +185,7 @@ impl Default for DriveOptions {
     fn default() -> Self {
         Self {
             stretch_m: 1.0,
+            heading_weight_m: 0.5,
             min_stretch_m: 0.02,
             max_gap_ns: 500_000_000,
             jump_m: 0.02,
@@ -747,11 +756,12 @@ struct Linearised {
 }
 
 /// A stretch's residual: its dead-reckoned motion minus the robot's true
-/// one, in the frame of its start (x, y, and the heading times `b/2`).
-fn residual(reckoned: &Pose2, truth: &Pose2, half_b: f64) -> Vector3<f64> {
+/// one, in the frame of its start (x, y, and the heading times
+/// `heading_m`).
+fn residual(reckoned: &Pose2, truth: &Pose2, heading_m: f64) -> Vector3<f64> {
     let d = reckoned.translation.vector - truth.translation.vector;
     let turn = wrap_angle_rad(heading_rad(reckoned) - heading_rad(truth));
-    Vector3::new(d.x, d.y, turn * half_b)
+    Vector3::new(d.x, d.y, turn * heading_m)
 }
 
 impl Stretch {
@@ -762,8 +772,8 @@ impl Stretch {
 }
 
 impl Linearised {
-    fn at(robot: &RobotParams, stretches: &[Stretch], at: &Params) -> Self {
-        let half_b = 0.5 * robot.wheelbase_m;
+    fn at(robot: &RobotParams, stretches: &[Stretch], at: &Params, options: &DriveOptions) -> Self {
+        let heading_m = options.heading_weight_m;
         let steps: Vec<f64> = (0..6)
             .map(|k| JACOBIAN_STEP * at[k].abs().max(1.0))
             .collect();
@@ -786,13 +796,13 @@ impl Linearised {
                     .collect();
                 let truth = s.truth_motion();
                 let frame = |k: usize| points[k].1.robot_motion(&truth);
-                let r = residual(&reckoned[0], &frame(0), half_b);
+                let r = residual(&reckoned[0], &frame(0), heading_m);
                 let mut j = SMatrix::<f64, 3, 6>::zeros();
                 for k in 0..6 {
                     let moved = if k < 3 {
-                        residual(&reckoned[k + 1], &frame(0), half_b)
+                        residual(&reckoned[k + 1], &frame(0), heading_m)
                     } else {
-                        residual(&reckoned[0], &frame(k + 1), half_b)
+                        residual(&reckoned[0], &frame(k + 1), heading_m)
                     };
                     j.set_column(k, &((moved - r) / steps[k]));
                 }
@@ -994,7 +1004,7 @@ pub fn calibrate(
         rounds: 0,
     };
     let mut weights = vec![1.0; stretches.len()];
-    let mut linear = Linearised::at(robot, &stretches, &at);
+    let mut linear = Linearised::at(robot, &stretches, &at, options);
     let singular = || ExactError::IllConditioned {
         condition: f64::INFINITY,
         max: options.max_condition,
@@ -1011,7 +1021,7 @@ pub fn calibrate(
             ..settled.robust
         };
         at += step;
-        linear = Linearised::at(robot, &stretches, &at);
+        linear = Linearised::at(robot, &stretches, &at, options);
         if step.amax() < 1e-9 {
             break;
         }
