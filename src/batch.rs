@@ -513,16 +513,16 @@ fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::R
     writeln!(out, "# UMBmark summary\n")?;
     writeln!(
         out,
-        "| run | laps cw | laps ccw | E_max,syst (mm) | after (mm) | after, leave-one-out (mm) | E_d | E_b | exact: E_s | exact: after, leave-one-out (mm) | status | note |"
+        "| run | laps cw | laps ccw | E_max,syst (mm) | after (mm) | after, leave-one-out (mm) | E_d | E_b | exact: E_s | exact: after, leave-one-out (mm) | drive: E_d | drive: E_b | drive: E_s | drive: held out per 10 m (mm) | status | note |"
     )?;
     writeln!(
         out,
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"
     )?;
     for row in rows {
         writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             row.name,
             row.laps_cw,
             row.laps_ccw,
@@ -533,6 +533,10 @@ fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::R
             ratio(row.e_b),
             ratio(row.exact_e_s),
             mm(row.exact_e_max_syst_after_loo_m),
+            ratio(row.drive.map(|d| d.e_d)),
+            ratio(row.drive.map(|d| d.e_b)),
+            ratio(row.drive.map(|d| d.e_s)),
+            mm(row.drive_holdout_after_m),
             match row.status {
                 Status::Ok => "ok",
                 Status::Partial => "partial",
