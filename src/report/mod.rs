@@ -187,5 +187,20 @@ pub fn diagnostics(calibration: &Calibration) -> Vec<String> {
         ));
     }
     lines.extend(calibration.run.warnings.iter().map(ToString::to_string));
+    if let Ok(drive) = &calibration.drive {
+        let left = &drive.left_out;
+        let (jumps, carried, gaps) = (left.jumps.len(), left.carried.len(), left.gaps.len());
+        let count =
+            |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
+        if jumps + carried + gaps > 0 {
+            lines.push(format!(
+                "the drive-wide calibration left out {} of the ground truth, {} and {} ({:.2} m of wheel travel; listed in report.json, drive.left_out)",
+                count(jumps, "jump", "jumps"),
+                count(carried, "carry", "carries"),
+                count(gaps, "gap", "gaps"),
+                left.travel_m
+            ));
+        }
+    }
     lines
 }
