@@ -1074,15 +1074,16 @@ pub fn calibrate(
             .map(|block| {
                 linear
                     .reweighted(&weights, options.huber_k, |i| block_of(i) != block)
-                    .map(|(step, _)| split(&(at + step)))
+                    .map(|(step, _)| at + step)
                     .ok_or_else(singular)
             })
-            .collect::<Result<Vec<(WheelErrors, FrameOffset)>, _>>();
+            .collect::<Result<Vec<Params>, _>>();
         fits.map(|fits| (fits, block_of))
     };
     let (block_fits, _) = fits_without(blocks)?;
     let holdout_blocks = options.holdout_blocks.clamp(2, blocks);
     let (holdout_fits, holdout_block_of) = fits_without(holdout_blocks)?;
+    let holdout_fits: Vec<(WheelErrors, FrameOffset)> = holdout_fits.iter().map(split).collect();
     let holdout = holdout(
         robot,
         &stretches,
@@ -1090,25 +1091,15 @@ pub fn calibrate(
         holdout_block_of,
         &options.holdout_lengths_m,
     );
-    let errors_out: Vec<WheelErrors> = block_fits.iter().map(|(e, _)| *e).collect();
-    let frames_out: Vec<WheelErrors> = block_fits
-        .iter()
-        .map(|(_, f)| WheelErrors {
-            e_d: f.x_m,
-            e_b: f.y_m,
-            e_s: f.yaw_rad,
-        })
-        .collect();
-    let frame_spread = exact::jackknife(&frames_out);
+    let spread = Params::from_fn(|k, _| {
+        exact::jackknife_spread(&block_fits.iter().map(|p| p[k]).collect::<Vec<_>>())
+    });
+    let (standard_errors, frame_standard_errors) = split(&spread);
     Ok(DriveCalibration {
         errors,
-        standard_errors: exact::jackknife(&errors_out),
+        standard_errors,
         frame,
-        frame_standard_errors: FrameOffset {
-            x_m: frame_spread.e_d,
-            y_m: frame_spread.e_b,
-            yaw_rad: frame_spread.e_s,
-        },
+        frame_standard_errors,
         blocks,
         condition,
         rms_residual_m,

@@ -208,11 +208,11 @@ impl WheelErrors {
         OdometryParams::corrected(robot, c_l, c_r, self.e_b * robot.wheelbase_m)
     }
 
-    pub(crate) fn vector(&self) -> Vector3<f64> {
+    fn vector(&self) -> Vector3<f64> {
         Vector3::new(self.e_d, self.e_b, self.e_s)
     }
 
-    pub(crate) fn from_vector(v: &Vector3<f64>) -> Self {
+    fn from_vector(v: &Vector3<f64>) -> Self {
         Self {
             e_d: v.x,
             e_b: v.y,
@@ -348,22 +348,19 @@ const PLAUSIBLE_ERROR: (f64, f64) = (0.5, 2.0);
 /// truncation error of 1e-6 in a column is far below what moves the fit).
 const JACOBIAN_STEP: f64 = 1e-6;
 
-/// The least-squares problem over a set of tracks, each motion weighted.
-pub(crate) struct Problem<'a> {
+/// The least-squares problem over a set of tracks.
+struct Problem<'a> {
     robot: &'a RobotParams,
     tracks: Vec<&'a Track>,
-    /// Per motion, in the order of the tracks and their points; empty: all 1.
-    weights: &'a [f64],
     params: Vector3<f64>,
     residuals: Option<DVector<f64>>,
 }
 
 impl<'a> Problem<'a> {
-    pub(crate) fn new(robot: &'a RobotParams, tracks: Vec<&'a Track>, weights: &'a [f64]) -> Self {
+    fn new(robot: &'a RobotParams, tracks: Vec<&'a Track>) -> Self {
         Self {
             robot,
             tracks,
-            weights,
             params: WheelErrors::NONE.vector(),
             residuals: None,
         }
@@ -387,17 +384,11 @@ impl<'a> Problem<'a> {
         for track in &self.tracks {
             track_residuals(odometry, track, 0.5 * self.robot.wheelbase_m, &mut out);
         }
-        if !self.weights.is_empty() {
-            for (motion, &w) in out.chunks_mut(3).zip(self.weights) {
-                let root = w.sqrt();
-                motion.iter_mut().for_each(|r| *r *= root);
-            }
-        }
         DVector::from_vec(out)
     }
 
-    /// The weighted residuals at the optimum.
-    pub(crate) fn residuals_at_optimum(&self) -> DVector<f64> {
+    /// The residuals at the optimum.
+    fn residuals_at_optimum(&self) -> DVector<f64> {
         self.residuals.clone().unwrap_or_default()
     }
 }
@@ -462,12 +453,7 @@ fn poses_at(odometry: OdometryParams, track: &Track, points: &[(i64, Pose2)]) ->
 /// the wheels' share of it, so that all three are wheel travel in metres).
 /// Motions between samples carry independent noise, where positions along
 /// a lap carry every earlier error.
-pub(crate) fn track_residuals(
-    odometry: OdometryParams,
-    track: &Track,
-    half_b: f64,
-    out: &mut Vec<f64>,
-) {
+fn track_residuals(odometry: OdometryParams, track: &Track, half_b: f64, out: &mut Vec<f64>) {
     let points = &track.points;
     let reckoned = poses_at(odometry, track, points);
     for (truth, reckoned) in points.windows(2).zip(reckoned.windows(2)) {
@@ -522,23 +508,22 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
 /// Condition number of `J^T J`. The parameters are ratios near 1, so the
 /// columns are left as they are: a column that is small next to the others
 /// is an error the laps hardly show, which is what the number is to catch.
-pub(crate) fn condition_number(jacobian: &OMatrix<f64, Dyn, U3>) -> f64 {
+fn condition_number(jacobian: &OMatrix<f64, Dyn, U3>) -> f64 {
     let normal: Matrix3<f64> = jacobian.transpose() * jacobian;
     let eigen = normal.symmetric_eigenvalues();
     let (min, max) = (eigen.min(), eigen.max());
     if min <= 0.0 { f64::INFINITY } else { max / min }
 }
 
-/// Minimises from `start` over `tracks`, each motion weighted by
-/// `weights` (empty: all 1); the errors and the problem at the optimum.
-pub(crate) fn solve<'a>(
+/// Minimises from `start` over `tracks`; the errors and the problem at the
+/// optimum.
+fn solve<'a>(
     robot: &'a RobotParams,
     tracks: Vec<&'a Track>,
-    weights: &'a [f64],
     start: WheelErrors,
 ) -> Result<(WheelErrors, Problem<'a>), ExactError> {
     let count = tracks.len();
-    let mut problem = Problem::new(robot, tracks, weights);
+    let mut problem = Problem::new(robot, tracks);
     problem.set_params(&start.vector());
     // Parameters to 1e-10 relative are far beyond what any recording
     // tells; the crate's default (30 machine epsilons) only adds iterations.
@@ -566,17 +551,18 @@ pub(crate) fn plausible(errors: &WheelErrors) -> bool {
         .all(|e| (PLAUSIBLE_ERROR.0..=PLAUSIBLE_ERROR.1).contains(e))
 }
 
+/// The jackknife standard error of an estimate from its values in the fits
+/// each made without one group: `sqrt((g - 1) / g * sum (v - mean)^2)`.
+pub(crate) fn jackknife_spread(values: &[f64]) -> f64 {
+    let g = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / g;
+    ((g - 1.0) / g * values.iter().map(|v| (v - mean).powi(2)).sum::<f64>()).sqrt()
+}
+
 /// The jackknife standard errors of the fits each made without one group.
-pub(crate) fn jackknife(group_fits: &[WheelErrors]) -> WheelErrors {
-    let g = group_fits.len() as f64;
+fn jackknife(group_fits: &[WheelErrors]) -> WheelErrors {
     let spread = |f: fn(&WheelErrors) -> f64| {
-        let mean = group_fits.iter().map(f).sum::<f64>() / g;
-        ((g - 1.0) / g
-            * group_fits
-                .iter()
-                .map(|e| (f(e) - mean).powi(2))
-                .sum::<f64>())
-        .sqrt()
+        jackknife_spread(&group_fits.iter().map(f).collect::<Vec<_>>())
     };
     WheelErrors {
         e_d: spread(|e| e.e_d),
@@ -611,13 +597,13 @@ pub fn fit(
         return Err(ExactError::TooFewLaps { laps: laps.len() });
     }
     let all: Vec<&Track> = laps.iter().map(|l| &l.track).collect();
-    let probe = Problem::new(robot, all.clone(), &[]);
+    let probe = Problem::new(robot, all.clone());
     let points = probe.points();
     // A path needs several samples per leg, not only the two ends.
     if points < 10 * laps.len() {
         return Err(ExactError::NoPath { points });
     }
-    let (errors, problem) = solve(robot, all, &[], start)?;
+    let (errors, problem) = solve(robot, all, start)?;
     let jacobian = problem
         .jacobian()
         .ok_or_else(|| ExactError::NoConvergence {
@@ -647,7 +633,7 @@ pub fn fit(
                 .filter(|(i, _)| i % groups != group)
                 .map(|(_, l)| &l.track)
                 .collect();
-            solve(robot, others, &[], errors).map(|(e, _)| e)
+            solve(robot, others, errors).map(|(e, _)| e)
         })
         .collect::<Result<_, _>>()?;
     let leave_one_out: Vec<WheelErrors> = (0..laps.len()).map(|i| group_fits[i % groups]).collect();

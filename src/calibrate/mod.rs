@@ -232,26 +232,20 @@ pub struct Calibration {
 }
 
 impl Calibration {
-    /// The odometry the run corrects to: UMBmark's, or without laps the
+    /// The correction the run applies: UMBmark's, or without laps the
     /// drive-wide calibration's.
-    pub fn corrected_params(&self) -> OdometryParams {
-        match (&self.umbmark, &self.drive) {
-            (Ok(laps), _) => {
-                let c = &laps.correction;
-                OdometryParams::corrected(&self.run.robot, c.c_l, c.c_r, c.wheelbase_m)
-            }
-            (Err(_), Ok(drive)) => drive.odometry(&self.run.robot),
-            (Err(_), Err(_)) => unreachable!("a calibration has UMBmark or the drive's"),
-        }
-    }
-
-    /// The correction the run applies, as [`Calibration::corrected_params`].
     pub fn correction(&self) -> Correction {
         match (&self.umbmark, &self.drive) {
             (Ok(laps), _) => laps.correction,
             (Err(_), Ok(drive)) => Correction::of(&self.run.robot, &drive.errors),
             (Err(_), Err(_)) => unreachable!("a calibration has UMBmark or the drive's"),
         }
+    }
+
+    /// The odometry with [`Calibration::correction`].
+    pub fn corrected_params(&self) -> OdometryParams {
+        let c = self.correction();
+        OdometryParams::corrected(&self.run.robot, c.c_l, c.c_r, c.wheelbase_m)
     }
 
     /// How many laps of `direction` there are, bump runs or not.

@@ -8,6 +8,7 @@ use clap::Args;
 use rayon::prelude::*;
 use umbmark::{
     batch,
+    calibrate::umbmark::Correction,
     input::{self, SelectOptions},
     output::{self, annotated::ExportOptions},
     report::json::Report,
@@ -50,30 +51,28 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
     let report: Report = serde_json::from_str(&text)
         .with_context(|| format!("{} is not an umbmark report", args.calibration.display()))?;
     let robot = report.robot.params();
+    // A calibration the report does not hold is refused with its reason.
+    let held = |correction: Option<Correction>, what: &str, refused: Option<&str>| {
+        correction.with_context(|| {
+            format!(
+                "{} has no {what}: {}",
+                args.calibration.display(),
+                refused.unwrap_or("it was written by an older umbmark")
+            )
+        })
+    };
     let correction = if args.exact {
-        report.exact.correction.with_context(|| {
-            format!(
-                "{} has no exact calibration: {}",
-                args.calibration.display(),
-                report
-                    .exact
-                    .refused
-                    .as_deref()
-                    .unwrap_or("it was written by an older umbmark")
-            )
-        })?
+        held(
+            report.exact.correction,
+            "exact calibration",
+            report.exact.refused.as_deref(),
+        )?
     } else if args.drive {
-        report.drive.correction.with_context(|| {
-            format!(
-                "{} has no drive-wide calibration: {}",
-                args.calibration.display(),
-                report
-                    .drive
-                    .refused
-                    .as_deref()
-                    .unwrap_or("it was written by an older umbmark")
-            )
-        })?
+        held(
+            report.drive.correction,
+            "drive-wide calibration",
+            report.drive.refused.as_deref(),
+        )?
     } else {
         report.correction
     };

@@ -15,7 +15,7 @@ pub mod plots;
 
 use std::io::{self, Write};
 
-use crate::calibrate::{Calibration, LapCalibration};
+use crate::calibrate::{Calibration, LapCalibration, exact::WheelErrors};
 
 /// Writes the short human summary of a run.
 pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()> {
@@ -47,16 +47,10 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
     }
     match &calibration.drive {
         Ok(drive) => {
-            let (e, se) = (&drive.errors, &drive.standard_errors);
             writeln!(
                 out,
-                "  drive-wide: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6} over {} stretches ({:.0} m){}{}",
-                e.e_d,
-                se.e_d,
-                e.e_b,
-                se.e_b,
-                e.e_s,
-                se.e_s,
+                "  drive-wide: {} over {} stretches ({:.0} m){}{}",
+                with_errors(&drive.errors, &drive.standard_errors),
                 drive.stretches,
                 drive.motion.travel_m,
                 match (drive.holdout.before_m, drive.holdout.after_m) {
@@ -93,6 +87,14 @@ pub fn summary(calibration: &Calibration, out: &mut impl Write) -> io::Result<()
         c.c_r
     )?;
     Ok(())
+}
+
+/// `E_d`, `E_b`, `E_s` with their standard errors, for the summary.
+fn with_errors(e: &WheelErrors, se: &WheelErrors) -> String {
+    format!(
+        "E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6}",
+        e.e_d, se.e_d, e.e_b, se.e_b, e.e_s, se.e_s
+    )
 }
 
 /// The UMBmark lines of the summary.
@@ -140,16 +142,10 @@ fn umbmark_summary(umbmark: &LapCalibration, out: &mut impl Write) -> io::Result
     }
     match &umbmark.exact {
         Ok(exact) => {
-            let (e, se) = (&exact.fit.errors, &exact.fit.standard_errors);
             writeln!(
                 out,
-                "  exact: E_d {:.6} ± {:.6}, E_b {:.6} ± {:.6}, E_s {:.6} ± {:.6}; E_max,syst {:.1} mm after, {:.1} mm leave-one-out",
-                e.e_d,
-                se.e_d,
-                e.e_b,
-                se.e_b,
-                e.e_s,
-                se.e_s,
+                "  exact: {}; E_max,syst {:.1} mm after, {:.1} mm leave-one-out",
+                with_errors(&exact.fit.errors, &exact.fit.standard_errors),
                 exact.figures_after.e_max_syst_m * 1e3,
                 exact.figures_loo.e_max_syst_m * 1e3
             )?;
