@@ -133,6 +133,8 @@ pub enum Warning {
         /// How many laps it has.
         count: usize,
     },
+    /// Measured returns without headings for every row.
+    HeadingsNotMeasured { returns: PathBuf },
 }
 
 impl Diagnostic for Warning {
@@ -149,6 +151,7 @@ impl Diagnostic for Warning {
             Warning::LapUnsettled { .. } => "lap_unsettled",
             Warning::SideEstimated { .. } => "square_side_estimated",
             Warning::FewLaps { .. } => "few_laps",
+            Warning::HeadingsNotMeasured { .. } => "headings_not_measured",
         }
     }
 }
@@ -238,6 +241,11 @@ impl fmt::Display for Warning {
                 f,
                 "only {count} {direction} lap{} (UMBmark asks for 5 in each direction)",
                 if *count == 1 { "" } else { "s" }
+            ),
+            Warning::HeadingsNotMeasured { returns } => write!(
+                f,
+                "{} has no theta_rad for every row: the headings' figures (mean eps_theta) are not known",
+                returns.display()
             ),
         }
     }
@@ -498,6 +506,9 @@ mod tests {
             Warning::FewLaps {
                 direction: Direction::Cw,
                 count: 1,
+            },
+            Warning::HeadingsNotMeasured {
+                returns: "returns.csv".into(),
             },
         ];
         let direction = Direction::Ccw;

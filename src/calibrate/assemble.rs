@@ -7,11 +7,14 @@
 //! that ends the run (a run without laps in a direction is assembled, with
 //! why it gives no UMBmark, for the drive-wide calibration).
 
-use super::{CalibrateError, MeasuredLap, Recording, Result, SkippedStretch, lap_sets};
+use super::{
+    CalibrateError, MeasuredLap, MeasuredReturns, Recording, Result, SkippedStretch, lap_sets,
+};
 use crate::{
     config::{self, RobotParams},
     diagnostics::Warning,
     laps::LapOptions,
+    odometry::OdometryParams,
 };
 
 /// What a run is besides its laps: its recordings, its robot and square,
@@ -28,6 +31,9 @@ pub struct Run {
     pub square_side_estimated: bool,
     /// All skipped stretches.
     pub skipped: Vec<SkippedStretch>,
+    /// The returns file that measured the laps, for a run without ground
+    /// truth.
+    pub measured_returns: Option<std::path::PathBuf>,
     /// What the user should know.
     pub warnings: Vec<Warning>,
 }
@@ -45,10 +51,14 @@ pub struct Assembled {
     pub no_umbmark: Option<CalibrateError>,
 }
 
-/// Pools the laps of `recordings` (at least one), which must be of one robot.
-pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
+/// Pools the laps of `recordings` (at least one), which must be of one
+/// robot; with `returns`, the rows measure the laps.
+pub fn assemble(
+    recordings: Vec<Recording>,
+    returns: Option<&MeasuredReturns>,
+) -> Result<Assembled> {
     let robot = one_robot(&recordings)?;
-    let laps: Vec<MeasuredLap> = recordings
+    let mut laps: Vec<MeasuredLap> = recordings
         .iter()
         .flat_map(|r| r.laps.iter().cloned())
         .collect();
@@ -80,6 +90,14 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             (side, true)
         }
     };
+    if let Some(returns) = returns {
+        returns.apply(&mut laps, square_side_m, OdometryParams::nominal(&robot))?;
+        if !returns.headings_measured() {
+            warnings.push(Warning::HeadingsNotMeasured {
+                returns: returns.path.clone(),
+            });
+        }
+    }
     let systematic = lap_sets(&laps, false);
     let mut no_umbmark = None;
     for (direction, laps_in) in systematic.iter() {
@@ -111,6 +129,7 @@ pub fn assemble(recordings: Vec<Recording>) -> Result<Assembled> {
             square_side_m,
             square_side_estimated,
             skipped,
+            measured_returns: returns.map(|r| r.path.clone()),
             warnings,
         },
         laps,

@@ -222,6 +222,15 @@ pub enum DriveError {
         /// Chains ended by jumps, gaps or carrying.
         left_out: usize,
     },
+    /// The run was read without ground truth (returns measured by hand).
+    #[error(
+        "the returns are measured by hand ({}): there is no ground truth along the drive",
+        .returns.display()
+    )]
+    NoGroundTruth {
+        /// The returns file.
+        returns: std::path::PathBuf,
+    },
     /// The drive cannot tell the errors apart.
     #[error("the drive cannot tell E_d, E_b and E_s apart: {}", .reasons.join("; "))]
     Unobservable {

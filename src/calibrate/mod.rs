@@ -50,6 +50,7 @@ pub use recording::{
     Input, MeasuredLap, Recording, SkippedStretch, clean_options, raw_params, resolve_params,
     select,
 };
+pub use returns::MeasuredReturns;
 
 use crate::{
     calibrate::drive::{DriveCalibration, DriveData, DriveError},
@@ -96,6 +97,9 @@ pub enum CalibrateError {
     /// The scratch file of the laps failed.
     #[error("cannot use the temporary file that holds the laps: {0}")]
     Spill(std::io::Error),
+    /// The measured returns cannot be used.
+    #[error(transparent)]
+    Returns(#[from] returns::ReturnsRunError),
     /// A damaged recording, with `--strict`.
     #[error("{path} is damaged (--strict makes this an error): {}", .problems.join("; "))]
     Damaged {
@@ -151,6 +155,9 @@ pub struct CalibrateOptions {
     pub max_wheel_speed_mps: f64,
     /// A damaged recording (cut short, corrupt chunks) is an error.
     pub strict: bool,
+    /// Returns measured by hand (a CSV file), for recordings without a
+    /// ground-truth channel: with it, no ground truth is looked for.
+    pub returns: Option<PathBuf>,
 }
 
 impl Default for CalibrateOptions {
@@ -163,6 +170,7 @@ impl Default for CalibrateOptions {
             reorder_window_s: 0.5,
             max_wheel_speed_mps: 5.0,
             strict: false,
+            returns: None,
         }
     }
 }
@@ -270,15 +278,23 @@ impl Calibration {
 
 /// Calibrates from the laps of `inputs` (one run).
 pub fn calibrate(inputs: &[Input], options: &CalibrateOptions) -> Result<Calibration> {
+    // A bad returns file stops the run before the recordings are read.
+    let returns = options
+        .returns
+        .as_deref()
+        .map(MeasuredReturns::read)
+        .transpose()?;
+    let mut options = options.clone();
+    options.select.without_ground_truth |= returns.is_some();
     let recordings: Vec<Recording> = inputs
         .par_iter()
         .map(|input| {
             timed(&format!("read {}", input.path.display()), || {
-                recording::read(input, options)
+                recording::read(input, &options)
             })
         })
         .collect::<Result<_>>()?;
-    combine(recordings)
+    combine(recordings, returns.as_ref())
 }
 
 /// Runs the stage `what`, logging how long it took (`-v`).
@@ -290,8 +306,12 @@ fn timed<T>(what: &str, stage: impl FnOnce() -> T) -> T {
 }
 
 /// Calibrates from the laps and the drive of `recordings` (one run, at
-/// least one).
-pub fn combine(mut recordings: Vec<Recording>) -> Result<Calibration> {
+/// least one); `returns` measure the laps of recordings read without
+/// ground truth.
+pub fn combine(
+    mut recordings: Vec<Recording>,
+    returns: Option<&MeasuredReturns>,
+) -> Result<Calibration> {
     let drive_options = recordings
         .first()
         .map(|r| r.drive_options.clone())
@@ -304,7 +324,7 @@ pub fn combine(mut recordings: Vec<Recording>) -> Result<Calibration> {
         run,
         laps,
         no_umbmark,
-    } = assemble::assemble(recordings)?;
+    } = assemble::assemble(recordings, returns)?;
     let robot = run.robot.clone();
     let (laps, umbmark) = match no_umbmark {
         None => {
@@ -318,9 +338,14 @@ pub fn combine(mut recordings: Vec<Recording>) -> Result<Calibration> {
         e_b: u.figures.e_b,
         e_s: 1.0,
     });
-    let drive = timed("drive-wide calibration", || {
-        drive::calibrate(&robot, &drives, start, &drive_options)
-    });
+    let drive = match returns {
+        Some(returns) => Err(DriveError::NoGroundTruth {
+            returns: returns.path.clone(),
+        }),
+        None => timed("drive-wide calibration", || {
+            drive::calibrate(&robot, &drives, start, &drive_options)
+        }),
+    };
     let umbmark = match (umbmark, &drive) {
         (Ok(u), _) => Ok(u),
         (Err(reason), Ok(_)) => Err(reason.to_string()),

@@ -1,7 +1,8 @@
 //! Stage `recording`: one recording streamed once. Its encoder samples are
 //! cleaned and segmented into laps as they pass; each lap is measured
-//! against the ground truth held around it, and its samples are kept on disk
-//! for the later stages.
+//! against the ground truth held around it (or, for returns measured by
+//! hand, later by the returns file), and its samples are kept on disk for
+//! the later stages.
 //!
 //! In: an [`Input`] and the [`CalibrateOptions`]. Out: a [`Recording`]: its
 //! robot parameters, channels and counts, its [`MeasuredLap`]s and its
@@ -185,6 +186,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let nominal = OdometryParams::nominal(&robot);
     let mut laps = LapAssembler {
         source: &input.path,
+        without_truth: selection.ground_truth.is_none(),
         spill: Spill::new().map_err(CalibrateError::Spill)?,
         bumps,
         nominal,
@@ -238,13 +240,13 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
         }
     }
     log::debug!(
-        "{}: encoders {} ({:?}, {} messages), ground truth {} ({:?}, {} messages); {} laps, {} skipped",
+        "{}: encoders {} ({:?}, {} messages), ground truth {:?} ({:?}, {} messages); {} laps, {} skipped",
         input.path.display(),
         selection.encoders.topic,
         selection.encoders.kind,
         stats.encoder_messages,
-        selection.ground_truth.topic,
-        selection.ground_truth.kind,
+        selection.ground_truth.as_ref().map(|c| c.topic.as_str()),
+        selection.ground_truth.as_ref().map(|c| c.kind),
         stats.pose_messages,
         laps.len(),
         skipped.len(),
@@ -288,6 +290,9 @@ pub fn clean_options(robot: &RobotParams, options: &CalibrateOptions) -> CleanOp
 /// measures each against the ground truth held around it.
 struct LapAssembler<'a> {
     source: &'a Path,
+    /// The returns are measured by hand: a lap is kept as soon as it is
+    /// found, at the origin of its lap-start frame.
+    without_truth: bool,
     spill: Arc<Spill>,
     bumps: bool,
     nominal: OdometryParams,
@@ -312,7 +317,7 @@ impl LapAssembler<'_> {
         let (ready, waiting): (Vec<_>, Vec<_>) = self
             .pending
             .drain(..)
-            .partition(|w| latest > w.rest_after_ns);
+            .partition(|w| self.without_truth || latest > w.rest_after_ns);
         self.pending = waiting;
         for window in ready {
             self.measure(window);
@@ -328,6 +333,13 @@ impl LapAssembler<'_> {
     }
 
     fn measure(&mut self, window: LapWindow) {
+        if self.without_truth {
+            match keep_lap(self.source, self.bumps, window, self.nominal, &self.spill) {
+                Ok(lap) => self.laps.push(lap),
+                Err(stretch) => self.skipped.push(stretch),
+            }
+            return;
+        }
         match measure_lap(
             self.source,
             self.bumps,
@@ -367,6 +379,39 @@ impl LapAssembler<'_> {
             self.truth.duplicates(),
         )
     }
+}
+
+/// A lap of a run whose returns were measured by hand: it starts at the
+/// origin of its lap-start frame, and until the returns file says where it
+/// stopped ([`super::returns::MeasuredReturns::apply`]) it is taken to have
+/// returned there.
+fn keep_lap(
+    source: &Path,
+    bumps: bool,
+    mut window: LapWindow,
+    nominal: OdometryParams,
+    spill: &Arc<Spill>,
+) -> std::result::Result<MeasuredLap, Skipped> {
+    let (calculated, turn) = integrate(nominal, &window.encoders);
+    let data = spill.put(&window.encoders, &[]).map_err(|e| Skipped {
+        start_time_ns: window.start_time_ns,
+        end_time_ns: window.end_time_ns,
+        reason: SkipReason::NotKept {
+            direction: window.direction,
+            error: e.to_string(),
+        },
+    })?;
+    window.encoders = Vec::new();
+    Ok(MeasuredLap {
+        source: source.to_path_buf(),
+        bumps,
+        window,
+        start_in_world: Pose2::identity(),
+        end_in_world: Pose2::identity(),
+        absolute_in_lap: Pose2::identity(),
+        error: return_error(&Pose2::identity(), &calculated, turn),
+        data,
+    })
 }
 
 fn measure_lap(

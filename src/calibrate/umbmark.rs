@@ -183,6 +183,10 @@ pub enum ErrorKind {
     /// Both are of comparable size.
     #[serde(rename = "A+B")]
     Both,
+    /// The headings were not measured (returns measured by hand without
+    /// `theta_rad`): the rotations cannot show the type.
+    #[serde(rename = "not_measured")]
+    NotMeasured,
 }
 
 /// The total rotations that show the error type.
@@ -222,7 +226,9 @@ impl Rotations {
     /// less than a quarter of its size, else both.
     pub fn kind(&self) -> ErrorKind {
         let (a, b) = (self.type_a_deg.abs(), self.type_b_deg.abs());
-        if b < COMPARABLE_SHARE * a {
+        if a.is_nan() || b.is_nan() {
+            ErrorKind::NotMeasured
+        } else if b < COMPARABLE_SHARE * a {
             ErrorKind::A
         } else if a < COMPARABLE_SHARE * b {
             ErrorKind::B
@@ -504,6 +510,8 @@ mod tests {
         assert_eq!(Rotations::of(&dir(0.05), &dir(0.05)).kind(), ErrorKind::B);
         let both = Rotations::of(&dir(0.109), &dir(-0.015));
         assert_eq!(both.kind(), ErrorKind::Both);
+        let unmeasured = Rotations::of(&dir(f64::NAN), &dir(f64::NAN));
+        assert_eq!(unmeasured.kind(), ErrorKind::NotMeasured);
         assert_abs_diff_eq!(
             both.total_rotation_cw_deg,
             -360.0 + 0.109_f64.to_degrees(),

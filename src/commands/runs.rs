@@ -37,10 +37,12 @@ pub struct RunArgs {
     /// `--group` is given.
     #[arg(required_unless_present = "returns", value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
-    /// Measured return positions (CSV: `direction`, `x_m`, `y_m`, optionally
-    /// `lap`, `theta_rad`; where the robot stopped in the lap-start frame)
-    /// of a square test driven under the robot's own odometry, calibrated
-    /// without a recording; needs `--robot`.
+    /// Return positions measured by hand (CSV: `x_m`, `y_m`, optionally
+    /// `lap`, `direction`, `theta_rad`; where the robot stopped, in the
+    /// lap-start frame). With a recording (one run), row k measures its
+    /// k-th lap in time order and no ground truth is read; without one
+    /// (needs `--robot` and a `direction` column), the rows are the return
+    /// errors of a square driven under the robot's own odometry.
     #[arg(long, value_name = "FILE.csv")]
     pub returns: Option<PathBuf>,
     /// Recordings of bump runs (extended UMBmark), compared with each run's bump-free laps.
@@ -88,6 +90,7 @@ impl From<&RunArgs> for BatchOptions {
                 reorder_window_s: args.reorder_window_s,
                 max_wheel_speed_mps: args.max_wheel_speed_mps,
                 strict: args.strict,
+                returns: args.returns.clone(),
                 ..CalibrateOptions::default()
             },
             export: ExportOptions::from(&args.export),
@@ -103,10 +106,21 @@ impl From<&RunArgs> for BatchOptions {
 /// the batch summary.
 pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
     let options = BatchOptions::from(args);
-    if let Some(returns) = &args.returns {
+    if let Some(returns) = args.returns.as_ref().filter(|_| args.inputs.is_empty()) {
         return run_returns(args, returns, &options);
     }
     let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
+    if let (Some(returns), true) = (&args.returns, runs.len() > 1) {
+        anyhow::bail!(
+            "{} measures the laps of one run, and the inputs are {} runs ({}): give one recording, or --group NAME to pool them",
+            returns.display(),
+            runs.len(),
+            runs.iter()
+                .map(|r| r.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let progress = if quiet {
         ProgressBar::hidden()
     } else {
@@ -159,11 +173,6 @@ fn run_returns(
     returns: &Path,
     options: &BatchOptions,
 ) -> Result<Vec<batch::RunResult>> {
-    if !args.inputs.is_empty() {
-        anyhow::bail!(
-            "--returns with a recording is not supported yet: give the measured returns alone (with --robot), or the recording with its ground truth"
-        );
-    }
     let Some(robot_file) = &args.input.robot else {
         anyhow::bail!(
             "--returns without a recording needs --robot FILE (wheelbase_m, wheel_diameter_m, square_side_m)"

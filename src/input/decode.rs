@@ -464,13 +464,11 @@ pub fn read_samples_until(
 ) -> Result<SampleStats> {
     let mut decoder = SampleDecoder::new(&recording.path, options.clone());
     let mut stats = SampleStats::default();
-    let wanted: Vec<(&SelectedChannel, bool)> = [
-        (&selection.encoders, false),
-        (&selection.ground_truth, false),
-    ]
-    .into_iter()
-    .chain(selection.static_transforms.iter().map(|c| (c, true)))
-    .collect();
+    let wanted: Vec<(&SelectedChannel, bool)> = std::iter::once(&selection.encoders)
+        .chain(&selection.ground_truth)
+        .map(|c| (c, false))
+        .chain(selection.static_transforms.iter().map(|c| (c, true)))
+        .collect();
     let mut samples = Vec::new();
     let mut stopped = false;
     let mut count = |stats: &mut SampleStats, samples: &mut Vec<Sample>| -> bool {
@@ -555,12 +553,16 @@ pub fn read_samples_until(
     stats.ground_truth_frame = decoder.ground_truth_frame.clone();
     stats.unresolved_transforms = decoder.unresolved_transforms();
     stats.wheel_source = decoder.wheel_source(selection.encoders.kind);
-    if selection.ground_truth.kind == ChannelKind::TfMessage {
+    if let Some(truth) = selection
+        .ground_truth
+        .as_ref()
+        .filter(|c| c.kind == ChannelKind::TfMessage)
+    {
         let (chain, seen) = decoder.tf_links();
         if stats.pose_messages == 0 {
             return Err(ReadError::NoTransform {
                 path: recording.path.clone(),
-                topic: selection.ground_truth.topic.clone(),
+                topic: truth.topic.clone(),
                 frames: format!(
                     "from {} to {}",
                     options.tf_parent_frame, options.tf_child_frame

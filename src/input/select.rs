@@ -149,8 +149,9 @@ pub struct TfFrames {
 pub struct Selection {
     /// The wheel source.
     pub encoders: SelectedChannel,
-    /// The ground-truth channel.
-    pub ground_truth: SelectedChannel,
+    /// The ground-truth channel; none when measured returns replace it
+    /// ([`SelectOptions::without_ground_truth`]).
+    pub ground_truth: Option<SelectedChannel>,
     /// Static transforms read with a TF ground truth (`/tf_static`), if any.
     pub static_transforms: Option<SelectedChannel>,
     /// The frames of a TF ground truth.
@@ -173,6 +174,9 @@ pub struct SelectOptions {
     pub odom_frame: Option<String>,
     /// Whether the `JointState` wheel joints are named (in the robot file).
     pub joints_named: bool,
+    /// Whether the run is measured without a ground-truth channel (its
+    /// returns measured by hand): only the wheel source is chosen.
+    pub without_ground_truth: bool,
 }
 
 impl SelectOptions {
@@ -368,6 +372,14 @@ impl Candidates {
     /// The selection: the wheel source and the ground truth.
     pub fn selection(&self) -> Result<Selection> {
         let encoders = self.choose(Role::WheelEncoder)?;
+        if self.options.without_ground_truth {
+            return Ok(Selection {
+                encoders,
+                ground_truth: None,
+                static_transforms: None,
+                tf_frames: None,
+            });
+        }
         let ground_truth = self.choose(Role::GroundTruth)?;
         let is_tf = ground_truth.kind == ChannelKind::TfMessage;
         let tf_frames = is_tf.then(|| {
@@ -377,6 +389,7 @@ impl Candidates {
                 .and_then(|c| c.tf_frames.clone())
                 .unwrap_or_else(|| self.configured_frames(None))
         });
+        let ground_truth = Some(ground_truth);
         Ok(Selection {
             encoders,
             ground_truth,

@@ -41,6 +41,10 @@ pub struct Report {
     /// truth (absent in reports of older versions).
     #[serde(default)]
     pub sources: Vec<SourceReport>,
+    /// The file of returns measured by hand that measured the laps, when
+    /// there is no ground truth.
+    #[serde(default)]
+    pub measured_returns: Option<PathBuf>,
     /// The robot's nominal parameters.
     pub robot: RobotReport,
     /// The laps, by recording then start time.
@@ -96,10 +100,11 @@ pub struct SourceReport {
     /// Whether the travel is exactly the encoders' (counts or angles), not
     /// rebuilt from velocities or poses.
     pub wheels_exact: bool,
-    /// The ground truth's topic.
-    pub ground_truth_topic: String,
+    /// The ground truth's topic; null when the returns were measured by
+    /// hand ([`Report::measured_returns`]).
+    pub ground_truth_topic: Option<String>,
     /// How it was decoded.
-    pub ground_truth_kind: String,
+    pub ground_truth_kind: Option<String>,
     /// The frame the ground truth is given in.
     pub ground_truth_frame: Option<String>,
     /// For a TF ground truth: the links of the chain, `parent -> child`.
@@ -115,8 +120,16 @@ impl SourceReport {
             wheels_topic: recording.selection.encoders.topic.clone(),
             wheels_source: stats.wheel_source.map(|s| serde_name(&s)),
             wheels_exact: stats.wheel_source.is_some_and(|s| s.is_exact()),
-            ground_truth_topic: recording.selection.ground_truth.topic.clone(),
-            ground_truth_kind: serde_name(&recording.selection.ground_truth.kind),
+            ground_truth_topic: recording
+                .selection
+                .ground_truth
+                .as_ref()
+                .map(|c| c.topic.clone()),
+            ground_truth_kind: recording
+                .selection
+                .ground_truth
+                .as_ref()
+                .map(|c| serde_name(&c.kind)),
             ground_truth_frame: stats.ground_truth_frame.clone(),
             tf_chain: stats.tf_chain.iter().map(ToString::to_string).collect(),
         }
@@ -476,12 +489,13 @@ pub struct HonestReport {
     pub another_round_advised: Option<bool>,
 }
 
-/// `A`, `B` or `A+B`.
+/// `A`, `B`, `A+B`, or `not measured`.
 pub fn error_kind_label(kind: ErrorKind) -> &'static str {
     match kind {
         ErrorKind::A => "A",
         ErrorKind::B => "B",
         ErrorKind::Both => "A+B",
+        ErrorKind::NotMeasured => "not measured",
     }
 }
 
@@ -515,6 +529,7 @@ impl Report {
                 .iter()
                 .map(SourceReport::of)
                 .collect(),
+            measured_returns: calibration.run.measured_returns.clone(),
             robot: robot_report(
                 &calibration.run.robot,
                 calibration.run.square_side_m,
@@ -606,6 +621,7 @@ impl Report {
             schema_version: SCHEMA_VERSION,
             input: vec![returns.source.clone()],
             sources: Vec::new(),
+            measured_returns: Some(returns.source.clone()),
             robot: robot_report(&returns.robot, returns.square_side_m, false),
             laps: returns
                 .returns

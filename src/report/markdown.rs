@@ -9,7 +9,7 @@ use std::io::{self, Write};
 use super::json::{AfterReport, HonestReport, Report, UmbmarkReport, error_kind_label};
 use crate::{
     calibrate::drive::MotionShares,
-    calibrate::umbmark::{Direction, DirectionFigures},
+    calibrate::umbmark::{Direction, DirectionFigures, ErrorKind},
     calibrate::uncertainty::{Ellipse, LapSpread},
 };
 
@@ -18,7 +18,16 @@ fn mm(m: f64) -> String {
 }
 
 fn deg(rad: f64) -> String {
-    format!("{:.3}", rad.to_degrees())
+    degrees(rad.to_degrees())
+}
+
+/// An angle in degrees to three decimals; headings measured by hand may be
+/// missing (NaN).
+fn degrees(deg: f64) -> String {
+    if deg.is_nan() {
+        return "not measured".to_string();
+    }
+    format!("{deg:.3}")
 }
 
 /// Writes the Markdown report of a run named `name`.
@@ -254,6 +263,24 @@ fn motion(m: &MotionShares, out: &mut impl Write) -> io::Result<()> {
     )
 }
 
+/// Where a recording's ground truth came from: its channel, or the returns
+/// measured by hand.
+fn truth_source(source: &super::json::SourceReport, returns: Option<&std::path::Path>) -> String {
+    match (&source.ground_truth_topic, returns) {
+        (Some(topic), _) => format!(
+            "ground truth `{topic}` ({}{})",
+            source.ground_truth_kind.as_deref().unwrap_or("?"),
+            match (&source.ground_truth_frame, source.tf_chain.is_empty()) {
+                (_, false) => format!(", chain {}", source.tf_chain.join(", ")),
+                (Some(frame), true) => format!(", frame {frame}"),
+                (None, true) => String::new(),
+            }
+        ),
+        (None, Some(returns)) => format!("returns measured by hand, `{}`", returns.display()),
+        (None, None) => "no ground truth".to_string(),
+    }
+}
+
 /// The title, the inputs and the robot.
 fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
     let r = &report.robot;
@@ -263,7 +290,7 @@ fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
         for source in report.sources.iter().filter(|s| &s.input == input) {
             writeln!(
                 out,
-                "  - wheels `{}` ({}{}); ground truth `{}` ({}{})",
+                "  - wheels `{}` ({}{}); {}",
                 source.wheels_topic,
                 source.wheels_source.as_deref().unwrap_or("nothing read"),
                 if source.wheels_exact {
@@ -271,13 +298,7 @@ fn header(report: &Report, name: &str, out: &mut impl Write) -> io::Result<()> {
                 } else {
                     ", rebuilt: less exact"
                 },
-                source.ground_truth_topic,
-                source.ground_truth_kind,
-                match (&source.ground_truth_frame, source.tf_chain.is_empty()) {
-                    (_, false) => format!(", chain {}", source.tf_chain.join(", ")),
-                    (Some(frame), true) => format!(", frame {frame}"),
-                    (None, true) => String::new(),
-                }
+                truth_source(source, report.measured_returns.as_deref()),
             )?;
         }
     }
@@ -328,12 +349,18 @@ fn result(report: &Report, umbmark: &Umbmark, out: &mut impl Write) -> io::Resul
     parameter_rows(report, out)?;
     writeln!(
         out,
-        "E_d = {:.6}, E_b = {:.6}; error type {} (total rotation cw {:.3} deg, ccw {:.3} deg).\n",
+        "E_d = {:.6}, E_b = {:.6}; error type {}.\n",
         u.e_d,
         u.e_b,
-        error_kind_label(u.error_type),
-        u.rotations.total_rotation_cw_deg,
-        u.rotations.total_rotation_ccw_deg
+        match u.error_type {
+            ErrorKind::NotMeasured => "not known: the headings were not measured".to_string(),
+            kind => format!(
+                "{} (total rotation cw {} deg, ccw {} deg)",
+                error_kind_label(kind),
+                degrees(u.rotations.total_rotation_cw_deg),
+                degrees(u.rotations.total_rotation_ccw_deg)
+            ),
+        }
     )?;
     writeln!(out, "| angle | from x (used) | from y (cross-check) |")?;
     writeln!(out, "|---|---:|---:|")?;

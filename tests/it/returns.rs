@@ -1,5 +1,7 @@
-//! UMBmark from measured returns alone (`calibrate --returns`), against the
-//! method's published test vectors.
+//! UMBmark from measured returns (`calibrate --returns`): alone, against
+//! the method's published test vectors; with a recording that has no
+//! ground truth, against a robot simulated and measured by hand in Python
+//! (`fixtures/independent/independent-tape.*`).
 
 use std::path::Path;
 
@@ -130,4 +132,144 @@ fn bad_returns_files_name_the_row_and_the_column() {
     let output = common::umbmark(&["calibrate", "--returns", &returns]);
     common::assert_exit(&output, 1);
     assert!(text(&output.stderr).contains("needs --robot FILE"));
+}
+
+fn tape_fixture() -> (String, String, serde_json::Value) {
+    let dir = common::fixture("independent");
+    let expected = common::json(&dir.join("independent-tape.expected.json"));
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    (
+        path("independent-tape.mcap"),
+        path("independent-tape.returns.csv"),
+        expected,
+    )
+}
+
+#[test]
+fn returns_measured_by_hand_measure_the_laps_of_a_recording_without_ground_truth() {
+    let (recording, returns, expected) = tape_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let output = common::umbmark(&[
+        "calibrate",
+        &recording,
+        "--returns",
+        &returns,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    common::assert_exit(&output, 0);
+    let report = common::json(&out.join("independent-tape/report.json"));
+    assert_eq!(report["measured_returns"].as_str(), Some(returns.as_str()));
+    assert!(report["sources"][0]["ground_truth_topic"].is_null());
+    let laps = report["laps"].as_array().unwrap();
+    let wanted = expected["laps"].as_array().unwrap();
+    assert_eq!(laps.len(), wanted.len());
+    for (lap, want) in laps.iter().zip(wanted) {
+        assert_eq!(lap["direction"], want["direction"]);
+        assert_eq!(lap["start_time_ns"], want["start_time_ns"]);
+        for key in ["x_m", "y_m"] {
+            let (got, want) = (
+                lap["error"][key].as_f64().unwrap(),
+                want["error"][key].as_f64().unwrap(),
+            );
+            assert!((got - want).abs() < 1e-9, "{key}: {got} against {want}");
+        }
+        assert!(lap["error"]["theta_rad"].is_null(), "no heading measured");
+    }
+    let (u, want) = (&report["umbmark"], &expected["umbmark"]);
+    for key in ["e_max_syst_m", "alpha_deg", "beta_deg", "e_d", "e_b"] {
+        let (got, want) = (u[key].as_f64().unwrap(), want[key].as_f64().unwrap());
+        assert!((got - want).abs() < 1e-9, "{key}: {got} against {want}");
+    }
+    assert_eq!(u["error_type"], "not_measured");
+    // Driven with E_d 1.0018, E_b 0.994; the tape's millimetres blur little.
+    assert!((u["e_d"].as_f64().unwrap() - 1.0018).abs() < 2e-4);
+    assert!((u["e_b"].as_f64().unwrap() - 0.994).abs() < 1e-3);
+    let after = report["after_correction"]["e_max_syst_m"].as_f64().unwrap();
+    assert!(after < 0.1 * u["e_max_syst_m"].as_f64().unwrap(), "{after}");
+    let drive = report["drive"]["refused"].as_str().unwrap();
+    assert!(drive.contains("measured by hand"), "{drive}");
+    assert!(report["exact"]["refused"].as_str().is_some());
+    let codes: Vec<&str> = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["code"].as_str().unwrap())
+        .collect();
+    assert!(codes.contains(&"headings_not_measured"), "{codes:?}");
+    let markdown = std::fs::read_to_string(out.join("independent-tape/report.md")).unwrap();
+    assert!(markdown.contains("returns measured by hand"), "{markdown}");
+    assert!(!markdown.contains("NaN"), "{markdown}");
+    assert!(
+        out.join("independent-tape/independent-tape.umbmark.mcap")
+            .is_file()
+    );
+}
+
+#[test]
+fn returns_that_do_not_match_the_laps_are_refused_with_both_lists() {
+    let (recording, returns, _) = tape_fixture();
+    let text_of = std::fs::read_to_string(&returns).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut lines: Vec<&str> = text_of.lines().collect();
+    let fewer = write(dir.path(), "fewer.csv", &(lines[..10].join("\n") + "\n"));
+    // Lap 2 is ccw (the laps alternate, cw first).
+    lines[2] = "2,0.299,-0.263,cw";
+    lines[0] = "lap,x_m,y_m,direction";
+    let mut turned: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    for (i, line) in turned.iter_mut().enumerate().skip(1) {
+        if i != 2 {
+            line.push_str(if i % 2 == 1 { ",cw" } else { ",ccw" });
+        }
+    }
+    let turned = write(dir.path(), "turned.csv", &(turned.join("\n") + "\n"));
+    for (name, returns, messages) in [
+        (
+            "fewer.csv",
+            &fewer,
+            &[
+                "has 9 rows (lap 1, lap 2",
+                "the recordings 10 laps (cw at ",
+                "one row per lap, in time order",
+            ][..],
+        ),
+        (
+            "turned.csv",
+            &turned,
+            &["row 3, column direction: cw, but lap 2 (in time order) is ccw"][..],
+        ),
+    ] {
+        let out = dir.path().join("out");
+        let output = common::umbmark(&[
+            "calibrate",
+            &recording,
+            "--returns",
+            returns,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        common::assert_exit(&output, 1);
+        let stderr = text(&output.stderr);
+        for message in messages {
+            assert!(stderr.contains(message), "{name}: {stderr}");
+        }
+        assert!(stderr.contains(name), "{name}: {stderr}");
+        assert!(!out.join("independent-tape/report.json").exists(), "{name}");
+    }
+    // One file of returns is one run's.
+    let output = common::umbmark(&[
+        "calibrate",
+        &recording,
+        common::fixture("independent/independent-chunked.mcap")
+            .to_str()
+            .unwrap(),
+        "--returns",
+        &returns,
+        "--out",
+        dir.path().join("two").to_str().unwrap(),
+    ]);
+    common::assert_exit(&output, 1);
+    let stderr = text(&output.stderr);
+    assert!(stderr.contains("measures the laps of one run"), "{stderr}");
 }

@@ -75,7 +75,10 @@ fn joint_positions_plain_or_file_compressed_give_the_protobuf_calibration() {
         let calibration = calibrate_bag(&bag(name), None);
         let recording = &calibration.run.recordings[0];
         assert_eq!(recording.selection.encoders.topic, "/joint_states");
-        assert_eq!(recording.selection.ground_truth.topic, "/mocap/pose");
+        assert_eq!(
+            recording.selection.ground_truth.as_ref().unwrap().topic,
+            "/mocap/pose"
+        );
         assert_eq!(
             recording.stats.wheel_source,
             Some(WheelSource::JointPositions)
@@ -184,7 +187,10 @@ fn integrated_joint_velocities_come_close_and_say_they_are_less_exact() {
     let reference = reference();
     let calibration = calibrate_bag(&bag("velocities"), None);
     let recording = &calibration.run.recordings[0];
-    assert_eq!(recording.selection.ground_truth.topic, "/mocap/pose_cov");
+    assert_eq!(
+        recording.selection.ground_truth.as_ref().unwrap().topic,
+        "/mocap/pose_cov"
+    );
     assert_eq!(
         recording.stats.wheel_source,
         Some(WheelSource::JointVelocities)
@@ -221,7 +227,10 @@ fn a_localisers_tf_chain_and_pose_are_ground_truths_too() {
     for topic in ["/tf", "/amcl_pose"] {
         let calibration = calibrate_bag(&bag("full"), Some(topic));
         let recording = &calibration.run.recordings[0];
-        assert_eq!(recording.selection.ground_truth.topic, topic);
+        assert_eq!(
+            recording.selection.ground_truth.as_ref().unwrap().topic,
+            topic
+        );
         // The localiser gives the motion capture's pose at its 5 Hz stamps:
         // a rest pose is the median of the one or two of those inside the
         // rest's 0.3 s, where the motion capture's is the median of 15, each
@@ -315,10 +324,10 @@ fn the_wheel_odometry_is_never_the_ground_truth() {
 fn the_decoder_refuses_the_odometry_whatever_chose_it() {
     let summary = input::quick_summary(&bag("full")).unwrap();
     let mut selection = input::select_channels(&summary, &Default::default()).unwrap();
-    selection.ground_truth = input::SelectedChannel {
+    selection.ground_truth = Some(input::SelectedChannel {
         topic: "/odom".into(),
         kind: input::ChannelKind::Odometry,
-    };
+    });
     let error = input::read_samples(&summary, &selection, &Default::default(), |_| {}).unwrap_err();
     assert!(
         matches!(error, ReadError::OdometryAsGroundTruth { ref topic, .. } if topic == "/odom"),

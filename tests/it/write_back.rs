@@ -300,10 +300,10 @@ fn the_written_odometry_is_anchored_at_each_laps_rest_to_rest_start() {
     // umbmark's odometry is never chosen as a ground truth: it is read here
     // by a selection made by hand.
     let mut selection = input::select_channels(&summary, &input::SelectOptions::default()).unwrap();
-    selection.ground_truth = input::SelectedChannel {
+    selection.ground_truth = Some(input::SelectedChannel {
         topic: "/umbmark/odometry/raw".into(),
         kind: input::ChannelKind::PoseInFrame,
-    };
+    });
     let mut raw: Vec<(i64, Pose2)> = Vec::new();
     input::read_samples(&summary, &selection, &Default::default(), |sample| {
         if let Sample::Pose(p) = sample {
