@@ -2,7 +2,10 @@
 //! close `E_d`, `E_b`, `E_s` come to the truth, and how often the truth
 //! lies within 2 and 4 of the reported standard errors.
 //!
-//! `cargo run --release --example drive_accuracy -- [drives] [seconds] [first_seed]`
+//! `cargo run --release --example drive_accuracy -- [drives] [seconds] [first_seed] [clock_offset_s]`
+//!
+//! With a clock offset, the ground truth stamped t shows the robot at the
+//! encoders' t + offset, and the offset the fit found is judged as well.
 //!
 //! Each drive is its own seed: its true errors are drawn at random (E_d
 //! within 1 +- 0.005, E_b within 1 +- 0.03, E_s within 1 +- 0.01), and so
@@ -27,9 +30,11 @@ use umbmark::{
 struct Outcome {
     relative: [f64; 3],
     z: [f64; 3],
+    /// The clock offset found, its standard error, and whether it was used.
+    clock: Option<(f64, f64, bool)>,
 }
 
-fn run(seed: u64, seconds: f64, noisy: bool) -> Outcome {
+fn run(seed: u64, seconds: f64, noisy: bool, clock_offset_s: f64) -> Outcome {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let around = |width: f64, rng: &mut ChaCha8Rng| {
         Uniform::new(1.0 - width, 1.0 + width)
@@ -48,6 +53,7 @@ fn run(seed: u64, seconds: f64, noisy: bool) -> Outcome {
         e_b: truth[1],
         e_s: truth[2],
         seed,
+        truth_clock_offset_s: clock_offset_s,
         ..SimConfig::default()
     };
     if noisy {
@@ -74,6 +80,11 @@ fn run(seed: u64, seconds: f64, noisy: bool) -> Outcome {
     Outcome {
         relative: [0, 1, 2].map(|k| e[k] / truth[k] - 1.0),
         z: [0, 1, 2].map(|k| (e[k] - truth[k]) / se[k]),
+        clock: fit
+            .clock
+            .offset_s
+            .zip(fit.clock.standard_error_s)
+            .map(|(offset, se)| (offset, se, fit.clock.used)),
     }
 }
 
@@ -82,15 +93,23 @@ fn main() {
     let drives: u64 = args.first().map_or(100, |a| a.parse().expect("drives"));
     let seconds: f64 = args.get(1).map_or(600.0, |a| a.parse().expect("seconds"));
     let first: u64 = args.get(2).map_or(1000, |a| a.parse().expect("first seed"));
+    let clock_offset_s: f64 = args
+        .get(3)
+        .map_or(0.0, |a| a.parse().expect("clock offset"));
     let names = ["E_d", "E_b", "E_s"];
     for noisy in [false, true] {
         let outcomes: Vec<Outcome> = (first..first + drives)
             .into_par_iter()
-            .map(|seed| run(seed, seconds, noisy))
+            .map(|seed| run(seed, seconds, noisy, clock_offset_s))
             .collect();
         println!(
-            "{} drives of {seconds} s, {}:",
+            "{} drives of {seconds} s{}, {}:",
             drives,
+            if clock_offset_s != 0.0 {
+                format!(", clock offset {:.0} ms", clock_offset_s * 1e3)
+            } else {
+                String::new()
+            },
             if noisy {
                 "1 mm / 0.5 mrad ground-truth noise, slip 0.2% (legs, arcs) and 0.5% (turns)"
             } else {
@@ -125,5 +144,32 @@ fn main() {
                 sd_z
             );
         }
+        clock_line(&outcomes, clock_offset_s);
     }
+}
+
+/// How the clock offsets found compare with the truth.
+fn clock_line(outcomes: &[Outcome], truth_s: f64) {
+    let found: Vec<(f64, f64, bool)> = outcomes.iter().filter_map(|o| o.clock).collect();
+    if found.is_empty() {
+        println!("  clock offset: not estimated");
+        return;
+    }
+    let z: Vec<f64> = found.iter().map(|(f, se, _)| (f - truth_s) / se).collect();
+    let within = |limit: f64| z.iter().filter(|z| z.abs() <= limit).count() as f64 / z.len() as f64;
+    let worst_ms = found
+        .iter()
+        .map(|(f, _, _)| (f - truth_s).abs() * 1e3)
+        .fold(0.0, f64::max);
+    let median_se_ms = {
+        let mut se: Vec<f64> = found.iter().map(|(_, se, _)| se * 1e3).collect();
+        se.sort_by(f64::total_cmp);
+        se[se.len() / 2]
+    };
+    println!(
+        "  clock offset: worst error {worst_ms:.2} ms, median SE {median_se_ms:.2} ms; truth within 2 SE {:.1}%, within 4 SE {:.1}%; used in {:.1}% of drives",
+        within(2.0) * 100.0,
+        within(4.0) * 100.0,
+        found.iter().filter(|(_, _, used)| *used).count() as f64 / found.len() as f64 * 100.0
+    );
 }

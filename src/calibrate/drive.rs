@@ -163,6 +163,12 @@ pub struct DriveOptions {
     pub holdout_blocks: usize,
     /// Fewest stretches per block.
     pub min_stretches_per_block: usize,
+    /// Fewest stretches starting or ending in motion for the clock offset
+    /// to be fitted (elsewhere the clocks do not enter).
+    pub min_moving_ends: usize,
+    /// The clock offset is used when it is at least this many standard
+    /// errors from zero.
+    pub clock_significance: f64,
     /// Huber's threshold, in robust standard deviations of a residual.
     pub huber_k: f64,
     /// Gauss-Newton steps at most (each reweighted to convergence on the
@@ -194,6 +200,8 @@ impl Default for DriveOptions {
             blocks: 30,
             holdout_blocks: 10,
             min_stretches_per_block: 5,
+            min_moving_ends: 20,
+            clock_significance: 2.0,
             huber_k: 3.0,
             max_rounds: 12,
             min_straight_m: 10.0,
@@ -430,10 +438,27 @@ impl FrameOffset {
     }
 }
 
-/// The six unknowns: `E_d`, `E_b`, `E_s`, and the frame offset.
-type Params = SVector<f64, 6>;
+/// Number of unknowns: `E_d`, `E_b`, `E_s`, the frame offset (x, y, yaw)
+/// and the clock offset.
+const UNKNOWNS: usize = 7;
 
-fn params(errors: &WheelErrors, frame: &FrameOffset) -> Params {
+/// Index of the clock offset among the unknowns.
+const CLOCK: usize = 6;
+
+/// The unknowns.
+type Params = SVector<f64, UNKNOWNS>;
+
+/// One point of the fit, by its parts.
+#[derive(Debug, Clone, Copy)]
+struct Fitted {
+    errors: WheelErrors,
+    frame: FrameOffset,
+    /// The ground truth stamped t is the robot's pose at the encoders'
+    /// time t + this, s.
+    clock_offset_s: f64,
+}
+
+fn params(errors: &WheelErrors, frame: &FrameOffset, clock_offset_s: f64) -> Params {
     Params::from_column_slice(&[
         errors.e_d,
         errors.e_b,
@@ -441,22 +466,43 @@ fn params(errors: &WheelErrors, frame: &FrameOffset) -> Params {
         frame.x_m,
         frame.y_m,
         frame.yaw_rad,
+        clock_offset_s,
     ])
 }
 
-fn split(p: &Params) -> (WheelErrors, FrameOffset) {
-    (
-        WheelErrors {
+fn split(p: &Params) -> Fitted {
+    Fitted {
+        errors: WheelErrors {
             e_d: p[0],
             e_b: p[1],
             e_s: p[2],
         },
-        FrameOffset {
+        frame: FrameOffset {
             x_m: p[3],
             y_m: p[4],
             yaw_rad: p[5],
         },
-    )
+        clock_offset_s: p[CLOCK],
+    }
+}
+
+/// The clock offset between the ground truth and the encoders, or why the
+/// drive cannot give it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ClockOffset {
+    /// The ground truth stamped t is the robot's pose at the encoders' time
+    /// t + this, s (null when not estimated).
+    pub offset_s: Option<f64>,
+    /// Its standard error, s.
+    pub standard_error_s: Option<f64>,
+    /// Whether the errors were fitted with it; else with the clocks taken
+    /// as equal (it was within two standard errors of zero, or not
+    /// estimated).
+    pub used: bool,
+    /// Stretches that start or end in motion (where the clocks enter).
+    pub moving_ends: usize,
+    /// Why it was not estimated (then taken as zero).
+    pub not_estimated: Option<String>,
 }
 
 /// The drive-wide calibration.
@@ -470,6 +516,9 @@ pub struct DriveCalibration {
     pub frame: FrameOffset,
     /// Its standard errors.
     pub frame_standard_errors: FrameOffset,
+    /// The clock offset between the ground truth and the encoders, fitted
+    /// with the errors where stretches end in motion.
+    pub clock: ClockOffset,
     /// Blocks in time.
     pub blocks: usize,
     /// Condition number of the normal equations at the optimum.
@@ -503,6 +552,119 @@ struct Stretch {
     chain: usize,
     /// Path length of the centre (nominal odometry), m.
     path_m: f64,
+    /// The nominal odometry around the start and around the end, each in
+    /// its own frame: where a clock offset moves the ends.
+    ends: [LocalPath; 2],
+}
+
+/// How far around a stretch's end its local path reaches, ns: the largest
+/// clock offset the fit can take.
+const LOCAL_REACH_NS: i64 = 300_000_000;
+
+/// The spacing of a local path's poses, ns.
+const LOCAL_STEP_NS: i64 = 10_000_000;
+
+/// Poses of a local path: -reach to +reach in steps.
+const LOCAL_POSES: usize = (2 * LOCAL_REACH_NS / LOCAL_STEP_NS) as usize + 1;
+
+/// The nominal odometry around one time, relative to its pose there, on a
+/// grid of times (x, y, heading unwrapped): a clock offset of the ground
+/// truth moves the stretch's end along it.
+#[derive(Debug, Clone)]
+struct LocalPath {
+    poses: Box<[Vector3<f64>; LOCAL_POSES]>,
+}
+
+impl LocalPath {
+    /// The local path of `encoders` around `time_ns`.
+    fn around(encoders: &[EncoderSample], time_ns: i64, nominal: OdometryParams) -> Self {
+        let from = encoders
+            .partition_point(|s| s.time_ns <= time_ns - LOCAL_REACH_NS)
+            .saturating_sub(1);
+        let to = encoders
+            .partition_point(|s| s.time_ns < time_ns + LOCAL_REACH_NS)
+            .min(encoders.len().saturating_sub(1));
+        // The odometry at the samples, then on the grid by one walk along
+        // them (a grid time outside the samples takes the nearest end).
+        let mut reckoner = DeadReckoner::new(nominal, Pose2::identity());
+        let path: Vec<(i64, Vector3<f64>)> = encoders
+            .get(from..=to)
+            .unwrap_or(&[])
+            .iter()
+            .map(|sample| {
+                reckoner.update(sample);
+                let p = reckoner.position_m();
+                (
+                    sample.time_ns,
+                    Vector3::new(p.x, p.y, reckoner.heading_rad()),
+                )
+            })
+            .collect();
+        let mut k = 0;
+        let mut at = |t: i64| -> Vector3<f64> {
+            while k < path.len() && path[k].0 <= t {
+                k += 1;
+            }
+            match k {
+                0 => path.first().map_or_else(Vector3::zeros, |p| p.1),
+                k if k >= path.len() => path.last().map_or_else(Vector3::zeros, |p| p.1),
+                k => {
+                    let ((t0, q0), (t1, q1)) = (path[k - 1], path[k]);
+                    q0 + (q1 - q0) * ((t - t0) as f64 / (t1 - t0) as f64)
+                }
+            }
+        };
+        let grid: Vec<Vector3<f64>> = (0..LOCAL_POSES)
+            .map(|i| at(time_ns - LOCAL_REACH_NS + i as i64 * LOCAL_STEP_NS))
+            .collect();
+        // The grid's middle is the time itself.
+        let origin = pose_of(&grid[LOCAL_POSES / 2]).inverse();
+        let poses: Vec<Vector3<f64>> = grid
+            .iter()
+            .map(|q| {
+                let pose = origin * pose_of(q);
+                let t = pose.translation.vector;
+                Vector3::new(t.x, t.y, q.z - grid[LOCAL_POSES / 2].z)
+            })
+            .collect();
+        Self {
+            poses: poses.try_into().expect("LOCAL_POSES poses"),
+        }
+    }
+
+    /// The robot's motion from the time to `offset_s` later (interpolated;
+    /// beyond the reach, the pose at its end).
+    fn motion(&self, offset_s: f64) -> Pose2 {
+        let k = (offset_s * 1e9 + LOCAL_REACH_NS as f64) / LOCAL_STEP_NS as f64;
+        let k = k.clamp(0.0, (LOCAL_POSES - 1) as f64);
+        let i = (k.floor() as usize).min(LOCAL_POSES - 2);
+        let f = k - i as f64;
+        pose_of(&(self.poses[i] + (self.poses[i + 1] - self.poses[i]) * f))
+    }
+
+    /// Whether the robot moves within a stride of the time.
+    fn moving(&self) -> bool {
+        let mid = LOCAL_POSES / 2;
+        let (a, b) = (self.poses[mid - 1], self.poses[mid + 1]);
+        (b.xy() - a.xy()).norm() > STILL_M || (b.z - a.z).abs() * 0.1 > STILL_M
+    }
+}
+
+impl Stretch {
+    /// Whether the stretch starts or ends in motion.
+    fn ends_moving(&self) -> bool {
+        self.ends.iter().any(LocalPath::moving)
+    }
+
+    /// The dead-reckoned motion `reckoned` (between the encoder times of
+    /// the ground truth's ends) moved to the times a clock offset of
+    /// `offset_s` says: `P(a + dt)^-1 P(b + dt)`.
+    fn shifted(&self, reckoned: &Pose2, offset_s: f64) -> Pose2 {
+        if offset_s == 0.0 {
+            return *reckoned;
+        }
+        self.ends[0].motion(offset_s).inverse() * reckoned * self.ends[1].motion(offset_s)
+    }
 }
 
 /// The nominal odometry interpolated at the ground-truth times.
@@ -739,6 +901,10 @@ fn make_stretch(
         track,
         chain,
         path_m: to.path_m - from.path_m,
+        ends: [
+            LocalPath::around(encoders, a.time_ns, nominal),
+            LocalPath::around(encoders, b.time_ns, nominal),
+        ],
     }
 }
 
@@ -761,7 +927,9 @@ fn motion_of(stretches: &[Stretch], nominal: OdometryParams) -> MotionShares {
 /// instead of dead-reckoning the drive at every trial point.
 struct Linearised {
     residuals: Vec<Vector3<f64>>,
-    jacobians: Vec<SMatrix<f64, 3, 6>>,
+    jacobians: Vec<SMatrix<f64, 3, UNKNOWNS>>,
+    /// Whether the clock offset is fitted; else it stays where it is.
+    clock: bool,
 }
 
 /// A stretch's residual: its dead-reckoned motion minus the robot's true
@@ -781,21 +949,38 @@ impl Stretch {
 }
 
 impl Linearised {
-    fn at(robot: &RobotParams, stretches: &[Stretch], at: &Params, options: &DriveOptions) -> Self {
+    /// The linearisation at `at`; the clock offset's column only when
+    /// `clock` (else the offset stays as it is in `at`).
+    fn at(
+        robot: &RobotParams,
+        stretches: &[Stretch],
+        at: &Params,
+        clock: bool,
+        options: &DriveOptions,
+    ) -> Self {
         let heading_m = options.heading_weight_m;
-        let steps: Vec<f64> = (0..6)
-            .map(|k| JACOBIAN_STEP * at[k].abs().max(1.0))
+        let steps: Vec<f64> = (0..UNKNOWNS)
+            .map(|k| {
+                if k == CLOCK {
+                    // Seconds: a microsecond.
+                    1e-6
+                } else {
+                    JACOBIAN_STEP * at[k].abs().max(1.0)
+                }
+            })
             .collect();
-        let points: Vec<(WheelErrors, FrameOffset)> = std::iter::once(*at)
-            .chain((0..6).map(|k| {
+        let points: Vec<Fitted> = std::iter::once(*at)
+            .chain((0..UNKNOWNS).map(|k| {
                 let mut up = *at;
                 up[k] += steps[k];
                 up
             }))
             .map(|p| split(&p))
             .collect();
-        let odometry: Vec<OdometryParams> =
-            points[..4].iter().map(|(e, _)| e.odometry(robot)).collect();
+        let odometry: Vec<OdometryParams> = points[..4]
+            .iter()
+            .map(|p| p.errors.odometry(robot))
+            .collect();
         let (residuals, jacobians) = stretches
             .par_iter()
             .map(|s| {
@@ -804,16 +989,21 @@ impl Linearised {
                     .map(|o| s.track.reckoned_motions(*o)[0])
                     .collect();
                 let truth = s.truth_motion();
-                let frame = |k: usize| points[k].1.robot_motion(&truth);
-                let r = residual(&reckoned[0], &frame(0), heading_m);
-                let mut j = SMatrix::<f64, 3, 6>::zeros();
-                for k in 0..6 {
-                    let moved = if k < 3 {
-                        residual(&reckoned[k + 1], &frame(0), heading_m)
-                    } else {
-                        residual(&reckoned[0], &frame(k + 1), heading_m)
-                    };
-                    j.set_column(k, &((moved - r) / steps[k]));
+                // Point p: its odometry (the wheels' errors moved only in
+                // points 1 to 3), frame and clock.
+                let at_point = |p: usize| {
+                    let point = &points[p];
+                    let odometry = if (1..=3).contains(&p) { p } else { 0 };
+                    residual(
+                        &s.shifted(&reckoned[odometry], point.clock_offset_s),
+                        &point.frame.robot_motion(&truth),
+                        heading_m,
+                    )
+                };
+                let r = at_point(0);
+                let mut j = SMatrix::<f64, 3, UNKNOWNS>::zeros();
+                for k in (0..UNKNOWNS).filter(|&k| clock || k != CLOCK) {
+                    j.set_column(k, &((at_point(k + 1) - r) / steps[k]));
                 }
                 (r, j)
             })
@@ -821,16 +1011,18 @@ impl Linearised {
         Self {
             residuals,
             jacobians,
+            clock,
         }
     }
 
-    /// The weighted normal equations over the stretches `keep` selects.
+    /// The weighted normal equations over the stretches `keep` selects
+    /// (with the clock offset held where it is when it is not fitted).
     fn normal(
         &self,
         weights: &[f64],
         keep: impl Fn(usize) -> bool,
-    ) -> (SMatrix<f64, 6, 6>, Params) {
-        let mut normal = SMatrix::<f64, 6, 6>::zeros();
+    ) -> (SMatrix<f64, UNKNOWNS, UNKNOWNS>, Params) {
+        let mut normal = SMatrix::<f64, UNKNOWNS, UNKNOWNS>::zeros();
         let mut gradient = Params::zeros();
         for (i, ((r, j), w)) in self
             .residuals
@@ -843,6 +1035,9 @@ impl Linearised {
                 normal += *w * j.transpose() * j;
                 gradient += *w * j.transpose() * r;
             }
+        }
+        if !self.clock {
+            normal[(CLOCK, CLOCK)] = 1.0;
         }
         (normal, gradient)
     }
@@ -909,10 +1104,15 @@ impl Linearised {
         ))
     }
 
-    /// Condition number of the weighted normal equations.
+    /// Condition number of the weighted normal equations (of the unknowns
+    /// fitted).
     fn condition(&self, weights: &[f64]) -> f64 {
         let (normal, _) = self.normal(weights, |_| true);
-        let eigen = normal.symmetric_eigenvalues();
+        let fitted = if self.clock { UNKNOWNS } else { CLOCK };
+        let eigen = normal
+            .view((0, 0), (fitted, fitted))
+            .clone_owned()
+            .symmetric_eigenvalues();
         let (min, max) = (eigen.min(), eigen.max());
         if min <= 0.0 { f64::INFINITY } else { max / min }
     }
@@ -1002,9 +1202,89 @@ pub fn calibrate(
         return Err(DriveError::Unobservable { reasons, motion });
     }
 
+    // The clocks enter only where a stretch starts or ends in motion. The
+    // offset is fitted there; where the fit cannot tell it from zero (within
+    // two of its standard errors) the errors are fitted again with the
+    // clocks taken as equal: a free unknown the drive does not determine
+    // only adds to the spread of E_b, which it correlates with in turns.
+    let moving_ends = stretches.iter().filter(|s| s.ends_moving()).count();
+    let estimated = moving_ends >= options.min_moving_ends;
+    let mut solved = solve(robot, &stretches, start, estimated, blocks, options)?;
+    let clock = if estimated {
+        let (offset_s, standard_error_s) = (solved.at[CLOCK], solved.spread[CLOCK]);
+        let used = offset_s.abs() >= options.clock_significance * standard_error_s;
+        if !used {
+            solved = solve(robot, &stretches, start, false, blocks, options)?;
+        }
+        ClockOffset {
+            offset_s: Some(offset_s),
+            standard_error_s: Some(standard_error_s),
+            used,
+            moving_ends,
+            not_estimated: None,
+        }
+    } else {
+        ClockOffset {
+            offset_s: None,
+            standard_error_s: None,
+            used: false,
+            moving_ends,
+            not_estimated: Some(format!(
+                "{moving_ends} of {} stretches start or end in motion, fewer than {}; the others end at rests, where the clocks do not enter: taken as zero",
+                stretches.len(),
+                options.min_moving_ends
+            )),
+        }
+    };
+    let Fitted { errors, frame, .. } = split(&solved.at);
+    let Fitted {
+        errors: standard_errors,
+        frame: frame_standard_errors,
+        ..
+    } = split(&solved.spread);
+    Ok(DriveCalibration {
+        errors,
+        standard_errors,
+        frame,
+        frame_standard_errors,
+        clock,
+        blocks,
+        condition: solved.condition,
+        rms_residual_m: solved.rms_residual_m,
+        stretches: stretches.len(),
+        motion,
+        left_out,
+        robust: solved.robust,
+        holdout: solved.holdout,
+    })
+}
+
+/// A fit of the stretches: the optimum, and what the blocks left out in
+/// turn gave.
+struct Solved {
+    at: Params,
+    /// The jackknife spread of each unknown over the blocks.
+    spread: Params,
+    condition: f64,
+    rms_residual_m: f64,
+    robust: Robust,
+    holdout: Holdout,
+}
+
+/// Fits the stretches from `start` (the clock offset with them when
+/// `clock`, else held at zero), with `blocks` blocks for the standard
+/// errors.
+fn solve(
+    robot: &RobotParams,
+    stretches: &[Stretch],
+    start: WheelErrors,
+    clock: bool,
+    blocks: usize,
+    options: &DriveOptions,
+) -> Result<Solved, DriveError> {
     // Gauss-Newton over the stretches' linearisations, reweighted with
     // Huber's weights at each step (iteratively reweighted least squares).
-    let mut at = params(&start, &FrameOffset::default());
+    let mut at = params(&start, &FrameOffset::default(), 0.0);
     let mut robust = Robust {
         scale_m: 0.0,
         threshold_m: f64::INFINITY,
@@ -1013,7 +1293,7 @@ pub fn calibrate(
         rounds: 0,
     };
     let mut weights = vec![1.0; stretches.len()];
-    let mut linear = Linearised::at(robot, &stretches, &at, options);
+    let mut linear = Linearised::at(robot, stretches, &at, clock, options);
     let singular = || ExactError::IllConditioned {
         condition: f64::INFINITY,
         max: options.max_condition,
@@ -1030,7 +1310,7 @@ pub fn calibrate(
             ..settled.robust
         };
         at += step;
-        linear = Linearised::at(robot, &stretches, &at, options);
+        linear = Linearised::at(robot, stretches, &at, clock, options);
         if step.amax() < 1e-9 {
             break;
         }
@@ -1054,7 +1334,7 @@ pub fn calibrate(
             );
         }
     }
-    let (errors, frame) = split(&at);
+    let errors = split(&at).errors;
     let condition = linear.condition(&weights);
     if !exact::plausible(&errors) || condition.is_nan() || condition > options.max_condition {
         return Err(ExactError::IllConditioned {
@@ -1092,10 +1372,10 @@ pub fn calibrate(
     let (block_fits, _) = fits_without(blocks)?;
     let holdout_blocks = options.holdout_blocks.clamp(2, blocks);
     let (holdout_fits, holdout_block_of) = fits_without(holdout_blocks)?;
-    let holdout_fits: Vec<(WheelErrors, FrameOffset)> = holdout_fits.iter().map(split).collect();
+    let holdout_fits: Vec<Fitted> = holdout_fits.iter().map(split).collect();
     let holdout = holdout(
         robot,
-        &stretches,
+        stretches,
         &holdout_fits,
         holdout_block_of,
         &options.holdout_lengths_m,
@@ -1103,18 +1383,11 @@ pub fn calibrate(
     let spread = Params::from_fn(|k, _| {
         exact::jackknife_spread(&block_fits.iter().map(|p| p[k]).collect::<Vec<_>>())
     });
-    let (standard_errors, frame_standard_errors) = split(&spread);
-    Ok(DriveCalibration {
-        errors,
-        standard_errors,
-        frame,
-        frame_standard_errors,
-        blocks,
+    Ok(Solved {
+        at,
+        spread,
         condition,
         rms_residual_m,
-        stretches: stretches.len(),
-        motion,
-        left_out,
         robust,
         holdout,
     })
@@ -1127,26 +1400,33 @@ pub fn calibrate(
 fn holdout(
     robot: &RobotParams,
     stretches: &[Stretch],
-    block_fits: &[(WheelErrors, FrameOffset)],
+    block_fits: &[Fitted],
     block_of: impl Fn(usize) -> usize + Sync,
     lengths_m: &[f64],
 ) -> Holdout {
     let nominal = OdometryParams::nominal(robot);
+    // The clock and frame offsets each block's fit found hold for both:
+    // they are no odometry error.
     let motions = |odometry: &(dyn Fn(usize) -> OdometryParams + Sync)| -> Vec<Pose2> {
         stretches
             .par_iter()
             .enumerate()
-            .map(|(i, s)| s.track.reckoned_motions(odometry(i))[0])
+            .map(|(i, s)| {
+                let reckoned = s.track.reckoned_motions(odometry(i))[0];
+                s.shifted(&reckoned, block_fits[block_of(i)].clock_offset_s)
+            })
             .collect()
     };
     let before = motions(&|_| nominal);
-    let after = motions(&|i| block_fits[block_of(i)].0.odometry(robot));
-    // The robot's true motion with the frame offset each block's fit found
-    // (for both: the offset is no odometry error).
+    let after = motions(&|i| block_fits[block_of(i)].errors.odometry(robot));
     let truth: Vec<Pose2> = stretches
         .iter()
         .enumerate()
-        .map(|(i, s)| block_fits[block_of(i)].1.robot_motion(&s.truth_motion()))
+        .map(|(i, s)| {
+            block_fits[block_of(i)]
+                .frame
+                .robot_motion(&s.truth_motion())
+        })
         .collect();
     let by_length: Vec<HoldoutRow> = lengths_m
         .iter()
@@ -1281,6 +1561,52 @@ mod tests {
         for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
             assert!(r.abs() < 1e-3, "{:?}", fit.errors);
         }
+    }
+
+    #[test]
+    fn a_clock_offset_of_the_ground_truth_is_found_with_the_errors() {
+        for offset_s in [0.04, -0.025] {
+            let config = SimConfig {
+                truth_clock_offset_s: offset_s,
+                ..ordinary(600.0)
+            };
+            let (robot, data) = drive(&config);
+            let fit =
+                calibrate(&robot, &[data], WheelErrors::NONE, &DriveOptions::default()).unwrap();
+            let clock = &fit.clock;
+            let (found, se) = (clock.offset_s.unwrap(), clock.standard_error_s.unwrap());
+            // Noise-free: what is left is the local paths' 10 ms grid.
+            assert!(
+                (found - offset_s).abs() < 5e-4 && se < 1e-3,
+                "{found} ± {se} against {offset_s}"
+            );
+            for r in relative(&fit.errors, (1.002, 1.01, 0.995)) {
+                assert!(r.abs() < 1e-4, "{:?}", fit.errors);
+            }
+        }
+        // Unfitted, the same offset bends the errors.
+        let config = SimConfig {
+            truth_clock_offset_s: 0.04,
+            ..ordinary(600.0)
+        };
+        let (robot, data) = drive(&config);
+        let options = DriveOptions {
+            min_moving_ends: usize::MAX,
+            ..DriveOptions::default()
+        };
+        let fit = calibrate(&robot, &[data], WheelErrors::NONE, &options).unwrap();
+        assert_eq!(fit.clock.offset_s, None);
+        assert!(
+            fit.clock
+                .not_estimated
+                .as_deref()
+                .unwrap()
+                .contains("taken as zero")
+        );
+        let worst = relative(&fit.errors, (1.002, 1.01, 0.995))
+            .iter()
+            .fold(0.0_f64, |m, r| m.max(r.abs()));
+        assert!(worst > 1e-3, "{:?}", fit.errors);
     }
 
     #[test]

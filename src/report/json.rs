@@ -6,7 +6,9 @@
 use std::path::PathBuf;
 
 use crate::{
-    calibrate::drive::{DriveError, FrameOffset, Holdout, LeftOut, MotionShares, Robust},
+    calibrate::drive::{
+        ClockOffset, DriveError, FrameOffset, Holdout, LeftOut, MotionShares, Robust,
+    },
     calibrate::exact::{ExactError, WheelErrors},
     calibrate::figures::HeldOut,
     calibrate::returns::ReturnsCalibration,
@@ -339,6 +341,10 @@ pub struct DriveReport {
     /// Its standard errors.
     #[serde(default)]
     pub frame_standard_errors: Option<FrameOffset>,
+    /// The clock offset between the ground truth and the encoders, fitted
+    /// with the errors (or why not).
+    #[serde(default)]
+    pub clock: Option<ClockOffset>,
     /// Held-out RMS position errors per 10 m of travel (`before_m`,
     /// `after_m`) and per stretch length.
     pub holdout: Option<Holdout>,
@@ -374,6 +380,7 @@ impl DriveReport {
                 correction: Some(Correction::of(robot, &fit.errors)),
                 frame: Some(fit.frame),
                 frame_standard_errors: Some(fit.frame_standard_errors),
+                clock: Some(fit.clock.clone()),
                 holdout: Some(fit.holdout.clone()),
                 motion: Some(fit.motion),
                 condition: Some(fit.condition),

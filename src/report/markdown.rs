@@ -153,7 +153,7 @@ fn drive(report: &Report, out: &mut impl Write) -> io::Result<()> {
     writeln!(
         out,
         "Relative motions over stretches of the whole drive against the ground truth, \
-         with the ground truth's frame on the robot (lever arm and yaw) fitted alongside, \
+         with the ground truth's frame on the robot (lever arm and yaw) and the clock offset fitted alongside, \
          Huber-weighted; standard errors from {} blocks of the drive in time, each left out in turn; \
          condition number {:.1}.\n",
         d.blocks.unwrap_or(0),
@@ -179,6 +179,26 @@ fn drive(report: &Report, out: &mut impl Write) -> io::Result<()> {
             f.yaw_rad * 1e3,
             fse.yaw_rad * 1e3
         )?;
+    }
+    if let Some(clock) = &d.clock {
+        match (clock.offset_s, clock.standard_error_s) {
+            (Some(offset), Some(se)) => writeln!(
+                out,
+                "| clock offset: ground truth at t shows the robot at encoder time t + (ms){} | {:.1} | {:.1} |",
+                if clock.used {
+                    ""
+                } else {
+                    "; within 2 standard errors of zero, so the errors are fitted with the clocks taken as equal"
+                },
+                offset * 1e3,
+                se * 1e3
+            )?,
+            _ => writeln!(
+                out,
+                "| clock offset | not estimated: {} | |",
+                clock.not_estimated.as_deref().unwrap_or("")
+            )?,
+        }
     }
     if let Some(after) = d.e_max_syst_after_m {
         writeln!(

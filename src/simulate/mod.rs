@@ -646,11 +646,13 @@ fn sample(
             0.0
         }
     };
+    // The ground truth stamped t shows the robot at t + offset.
+    let clock_ns = (config.truth_clock_offset_s * 1e9).round() as i64;
     // Merge both clocks so the piece cursor only moves forward.
     let (mut i, mut j) = (0, 0);
     while i < encoder_times.len() || j < gt_times.len() {
-        let take_encoder =
-            j >= gt_times.len() || (i < encoder_times.len() && encoder_times[i] <= gt_times[j]);
+        let take_encoder = j >= gt_times.len()
+            || (i < encoder_times.len() && encoder_times[i] <= gt_times[j] + clock_ns);
         if take_encoder {
             let t_ns = encoder_times[i];
             let (_, wheels) = state_at(t_ns);
@@ -664,7 +666,7 @@ fn sample(
             i += 1;
         } else {
             let t_ns = gt_times[j];
-            let (pose, _) = state_at(t_ns);
+            let (pose, _) = state_at(t_ns + clock_ns);
             let pose = pose * offset;
             let noisy = pose2(
                 pose.translation.x + noise(config.ground_truth_noise_m, rng),

@@ -327,6 +327,9 @@ sim_parameters! {
     /// to the left of the wheel axle's centre (m), yaw (rad); the ground
     /// truth is `robot * offset` (a motion-capture body off the axle).
     truth_offset: [f64; 3] = [0.0, 0.0, 0.0]; Any,
+    /// How far the two clocks are apart: the ground truth stamped t is the
+    /// robot's pose at the encoders' time t + offset, s.
+    truth_clock_offset_s: f64 = 0.0; Any,
     /// Start pose in the world frame: x (m), y (m), heading (rad).
     start_pose: [f64; 3] = [0.0, 0.0, 0.0]; Any,
     /// Time of the first sample, ns since the Unix epoch.

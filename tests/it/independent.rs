@@ -95,6 +95,13 @@ fn the_drive_wide_calibration_recovers_the_independent_drive() {
         ("frame x", f.x_m, fse.x_m, offset[0]),
         ("frame y", f.y_m, fse.y_m, offset[1]),
         ("frame yaw", f.yaw_rad, fse.yaw_rad, offset[2]),
+        // The Python writer stamps both channels on one clock.
+        (
+            "clock offset",
+            drive.clock.offset_s.unwrap(),
+            drive.clock.standard_error_s.unwrap(),
+            0.0,
+        ),
     ] {
         assert!(
             (fitted - true_value).abs() < 4.0 * se,
