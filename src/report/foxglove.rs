@@ -274,6 +274,18 @@ pub fn calibration_message(calibration: &Calibration, time_ns: i64) -> proto::Ca
         drive_e_s_se: drive.map_or(0.0, |d| d.standard_errors.e_s),
         drive_holdout_before_m: drive.ok().and_then(|d| d.holdout.before_m).unwrap_or(0.0),
         drive_holdout_after_m: drive.ok().and_then(|d| d.holdout.after_m).unwrap_or(0.0),
+        drive_clock_offset_s: drive.ok().and_then(|d| d.clock.offset_s).unwrap_or(0.0),
+        drive_clock_offset_se_s: drive
+            .ok()
+            .and_then(|d| d.clock.standard_error_s)
+            .unwrap_or(0.0),
+        drive_clock_offset_used: drive.is_ok_and(|d| d.clock.used),
+        measured_returns: calibration
+            .run
+            .measured_returns
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
         ..Default::default()
     };
     match umbmark {
