@@ -228,6 +228,9 @@ pub struct Calibration {
     pub run: Run,
     /// All laps, by recording order then start time (none without UMBmark).
     pub laps: Vec<Lap>,
+    /// Without UMBmark, the laps that were found (in one direction): listed,
+    /// not calibrated.
+    pub one_way_laps: Vec<MeasuredLap>,
     /// UMBmark and what rests on the laps, or why the laps give none (a
     /// direction without laps).
     pub umbmark: std::result::Result<LapCalibration, String>,
@@ -326,12 +329,12 @@ pub fn combine(
         no_umbmark,
     } = assemble::assemble(recordings, returns)?;
     let robot = run.robot.clone();
-    let (laps, umbmark) = match no_umbmark {
+    let (laps, one_way_laps, umbmark) = match no_umbmark {
         None => {
             let (laps, calibration) = calibrate_laps(&run, laps)?;
-            (laps, Ok(calibration))
+            (laps, Vec::new(), Ok(calibration))
         }
-        Some(reason) => (Vec::new(), Err(reason)),
+        Some(reason) => (Vec::new(), laps, Err(reason)),
     };
     let start = umbmark.as_ref().map_or(WheelErrors::NONE, |u| WheelErrors {
         e_d: u.figures.e_d,
@@ -359,6 +362,7 @@ pub fn combine(
     let mut calibration = Calibration {
         run,
         laps,
+        one_way_laps,
         umbmark,
         drive,
         drive_on_laps: None,

@@ -254,6 +254,30 @@ pub struct LapReport {
     pub spread: Option<LapSpread>,
 }
 
+impl LapReport {
+    /// A lap as found and measured: no figures after correction yet.
+    fn measured(lap: &crate::calibrate::MeasuredLap) -> Self {
+        Self {
+            index: 0,
+            input: lap.source.clone(),
+            direction: lap.window.direction,
+            bumps: lap.bumps,
+            start_time_ns: lap.window.start_time_ns,
+            end_time_ns: lap.window.end_time_ns,
+            rest_before_ns: lap.window.rest_before_ns,
+            rest_after_ns: lap.window.rest_after_ns,
+            error: lap.error,
+            error_after: None,
+            legs_m: lap.window.legs_m,
+            turns_deg: lap.window.turns_rad.map(f64::to_degrees),
+            heading_correction_deg: lap.window.heading_correction_rad.to_degrees(),
+            settled: lap.window.settled,
+            ellipse_95: None,
+            spread: None,
+        }
+    }
+}
+
 /// The exact calibration: `E_d`, `E_b`, `E_s` by non-linear least squares
 /// over the whole laps. Either `refused` is set, or every other key is.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -549,22 +573,21 @@ impl Report {
                 .map(|(i, calibrated)| (i, &calibrated.measured, calibrated))
                 .map(|(i, lap, calibrated)| LapReport {
                     index: i + 1,
-                    input: lap.source.clone(),
-                    direction: lap.window.direction,
-                    bumps: lap.bumps,
-                    start_time_ns: lap.window.start_time_ns,
-                    end_time_ns: lap.window.end_time_ns,
-                    rest_before_ns: lap.window.rest_before_ns,
-                    rest_after_ns: lap.window.rest_after_ns,
-                    error: lap.error,
                     error_after: Some(calibrated.after.error),
-                    legs_m: lap.window.legs_m,
-                    turns_deg: lap.window.turns_rad.map(f64::to_degrees),
-                    heading_correction_deg: lap.window.heading_correction_rad.to_degrees(),
-                    settled: lap.window.settled,
                     ellipse_95: calibrated.noise.map(|n| n.ellipse_95),
                     spread: calibrated.noise.and_then(|n| n.spread),
+                    ..LapReport::measured(lap)
                 })
+                .chain(
+                    calibration
+                        .one_way_laps
+                        .iter()
+                        .enumerate()
+                        .map(|(i, lap)| LapReport {
+                            index: calibration.laps.len() + i + 1,
+                            ..LapReport::measured(lap)
+                        }),
+                )
                 .collect(),
             skipped: calibration
                 .run

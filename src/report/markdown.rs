@@ -550,7 +550,12 @@ fn laps(report: &Report, out: &mut impl Write) -> io::Result<()> {
         .min()
         .unwrap_or(0);
     for lap in &report.laps {
-        let after = lap.error_after.unwrap_or_default();
+        // No figures after correction: the returns alone, or laps without
+        // UMBmark.
+        let after = lap.error_after.map_or_else(
+            || [String::new(), String::new(), String::new()],
+            |a| [mm(a.x_m), mm(a.y_m), deg(a.theta_rad)],
+        );
         writeln!(
             out,
             "| {} | {} | {} | {} | {:.2} | {:.2} | {} | {} | {} | {} | {} | {} | {} |",
@@ -565,9 +570,9 @@ fn laps(report: &Report, out: &mut impl Write) -> io::Result<()> {
             mm(lap.error.x_m),
             mm(lap.error.y_m),
             deg(lap.error.theta_rad),
-            mm(after.x_m),
-            mm(after.y_m),
-            deg(after.theta_rad),
+            after[0],
+            after[1],
+            after[2],
             ellipse_cell(lap.ellipse_95, lap.spread)
         )?;
     }

@@ -116,6 +116,34 @@ fn a_drive_that_turns_one_way_only_is_refused_with_what_to_drive() {
 }
 
 #[test]
+fn laps_in_one_direction_are_listed_and_the_drive_calibrates() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = SimConfig {
+        laps: "3cw".into(),
+        drive_s: 300.0,
+        e_d: 1.002,
+        e_b: 1.01,
+        ..SimConfig::default()
+    };
+    let (sim, path) = common::simulated(dir.path(), "one-way.mcap", &config);
+    let output = common::calibrate_into(&path, &dir.path().join("out"));
+    common::assert_exit(&output, 0);
+    let report = common::json(&dir.path().join("out/one-way/report.json"));
+    assert!(report["umbmark"].is_null());
+    assert_eq!(report["correction_from"], "drive");
+    let laps = report["laps"].as_array().unwrap();
+    assert_eq!(laps.len(), 3, "the cw laps are listed");
+    for (lap, truth) in laps.iter().zip(&sim.lap_motion) {
+        assert_eq!(lap["direction"], "cw");
+        assert!(lap["error_after"].is_null(), "not calibrated: {lap}");
+        let start = lap["start_time_ns"].as_i64().unwrap();
+        assert!((start - truth.start_ns).abs() < 50_000_000, "{start}");
+    }
+    let markdown = std::fs::read_to_string(dir.path().join("out/one-way/report.md")).unwrap();
+    assert!(markdown.contains("| 3 | one-way.mcap | cw |"), "{markdown}");
+}
+
+#[test]
 fn square_laps_get_both_umbmark_and_the_drive_wide_calibration() {
     let calibration = common::calibrate(&common::fixture("umbmark-noisy.mcap"));
     let umbmark = calibration.umbmark.as_ref().expect("laps both ways");
