@@ -4,6 +4,12 @@
 //! the same compression), and `umbmark calibrate` with and without the MCAP
 //! write-back; prints the ratios and peak memory.
 //!
+//! First, on one recording of 20 laps at 1 kHz, the ratios the targets are
+//! set in: `calibrate` on all threads and on one against the bare read and
+//! copy, against the Python readers decoding the same channels (when
+//! `.ci/python-checks` has installed them), and peak memory; then the table
+//! of every recording.
+//!
 //! Run with `cargo bench --bench pipeline` (`-- --quick` for small files).
 //! The recordings are cached in `target/bench-data/`.
 
@@ -294,6 +300,100 @@ fn generate_apart() {
     assert!(status.success(), "generating the recordings failed");
 }
 
+/// The Python interpreter with the `mcap` readers: `UMBMARK_BENCH_PYTHON`,
+/// else the virtualenv `.ci/python-checks` installs.
+fn python() -> Option<PathBuf> {
+    std::env::var_os("UMBMARK_BENCH_PYTHON")
+        .map(PathBuf::from)
+        .or_else(|| {
+            Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/ci-python/bin/python"))
+        })
+        .filter(|p| p.exists())
+}
+
+/// The Python readers decoding every encoder and ground-truth message.
+fn python_decode(python: &Path, path: &Path) -> Duration {
+    let output = Command::new(python)
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("benches/python_decode.py"))
+        .arg(path)
+        .args(["/wheel_encoders", "/ground_truth"])
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{output:?}");
+    let printed = String::from_utf8(output.stdout).unwrap();
+    let seconds: f64 = printed.split_whitespace().nth(1).unwrap().parse().unwrap();
+    Duration::from_secs_f64(seconds)
+}
+
+/// The ratios the targets are set in, on one recording, side by side: all
+/// threads and one, against the bare read and copy, the Python readers,
+/// and the peak memory.
+fn headline_ratios(binary: &Path, path: &Path, out: &str, runs: usize) {
+    let file = path.to_str().unwrap();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let (read, ()) = best(runs, || (bare_read(path), ()));
+    let (copy, ()) = best(runs, || (bare_copy(path), ()));
+    let report_only = ["calibrate", file, "--report-only", "--out", out];
+    let write_back = ["calibrate", file, "--out", out];
+    let (report_all, rss_all) = best(runs, || run(binary, &report_only, None));
+    let (report_one, rss_one) = best(runs, || run(binary, &report_only, Some(1)));
+    let (full_all, rss_full) = best(runs, || run(binary, &write_back, None));
+    let (full_one, _) = best(runs, || run(binary, &write_back, Some(1)));
+    println!(
+        "{} ({:.0} MiB), {threads} threads; bare read {:.3} s, bare copy {:.3} s",
+        path.file_name().unwrap().to_string_lossy(),
+        mib(path),
+        read.as_secs_f64(),
+        copy.as_secs_f64()
+    );
+    println!();
+    println!("| | seconds | ratio | target |");
+    println!("|---|---:|---:|---:|");
+    let row = |label: &str, time: Duration, base: Duration, target: &str| {
+        println!(
+            "| {label} | {:.3} | {:.2} | {target} |",
+            time.as_secs_f64(),
+            time.as_secs_f64() / base.as_secs_f64()
+        );
+    };
+    row(
+        "`calibrate --report-only` / bare read",
+        report_all,
+        read,
+        "≤ 1.0",
+    );
+    row(
+        "the same on one thread / bare read",
+        report_one,
+        read,
+        "≤ 1.5",
+    );
+    row(
+        "`calibrate` with write-back / bare copy",
+        full_all,
+        copy,
+        "≤ 1.3",
+    );
+    row("the same on one thread / bare copy", full_one, copy, "");
+    match python() {
+        Some(python) => {
+            let (decode, ()) = best(runs, || (python_decode(&python, path), ()));
+            println!(
+                "| Python readers, decode only (`benches/python_decode.py`) | {:.3} | umbmark {:.1} x faster | ≥ 40 x |",
+                decode.as_secs_f64(),
+                decode.as_secs_f64() / report_all.as_secs_f64()
+            );
+        }
+        None => println!(
+            "| Python readers | not measured: run `bash .ci/python-checks` (or set UMBMARK_BENCH_PYTHON) | | |"
+        ),
+    }
+    println!(
+        "| peak memory (MiB): report-only, one thread, write-back | {rss_all:.1}, {rss_one:.1}, {rss_full:.1} | | < 64 |"
+    );
+    println!();
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let generate = std::env::args().any(|a| a == "--generate");
@@ -325,6 +425,8 @@ fn main() {
         }
         return;
     }
+    let headline_laps = if quick { 4 } else { 20 };
+    let headline = long_recording(&format!("headline-{headline_laps}"), headline_laps);
     let (medium_laps, long_laps) = if quick { (8, 16) } else { (40, 160) };
     let recordings = [
         (
@@ -345,6 +447,7 @@ fn main() {
     let out = data_dir().join("out");
     let out = out.to_str().unwrap();
     let runs = if quick { 1 } else { 3 };
+    headline_ratios(&binary, &headline, out, runs);
     println!(
         "| recording | size (MiB) | bare read (s) | calibrate --report-only (s) | ratio | peak RSS (MiB) | bare copy (s) | calibrate + write-back (s) | ratio | peak RSS (MiB) |"
     );

@@ -14,7 +14,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use super::{
-    MessageError, ReadError, Result, protobuf,
+    MessageError, ReadError, Result, chunks, protobuf,
     ros2::{self, JointState, Odometry, PoseStamped, PoseWithCovarianceStamped, TfMessage},
     scan::{Cut, Flow, scan_records_skipping},
     select::{ChannelKind, SelectedChannel, Selection},
@@ -315,14 +315,8 @@ impl SampleDecoder {
         };
         let one = match channel.kind {
             ChannelKind::WheelEncoders | ChannelKind::PoseInFrame => {
-                let sample = protobuf::decode(channel.kind, data, log_time_ns)
-                    .map(Some)
-                    .map_err(Issue::Undecodable);
-                if !self.frame_checked && matches!(sample, Ok(Some(Sample::Pose(_)))) {
-                    let frame = protobuf::frame_id(channel.kind, data).unwrap_or_default();
-                    self.check_frame(&channel.topic, &frame)?;
-                }
-                sample
+                let sample = protobuf::decode(channel.kind, data, log_time_ns);
+                self.protobuf_sample(channel, data, sample)?
             }
             ChannelKind::PoseStamped
             | ChannelKind::PoseWithCovarianceStamped
@@ -350,6 +344,40 @@ impl SampleDecoder {
             },
         };
         Ok(one.map(|sample| out.extend(sample)))
+    }
+
+    /// A protobuf message's sample, decoded (perhaps on another thread):
+    /// the first pose's frame is checked against the odometry frame.
+    fn protobuf_sample(
+        &mut self,
+        channel: &SelectedChannel,
+        data: &[u8],
+        sample: std::result::Result<Sample, MessageError>,
+    ) -> Result<std::result::Result<Option<Sample>, Issue>> {
+        if !self.frame_checked && matches!(sample, Ok(Sample::Pose(_))) {
+            let frame = protobuf::frame_id(channel.kind, data).unwrap_or_default();
+            self.check_frame(&channel.topic, &frame)?;
+        }
+        Ok(sample.map(Some).map_err(Issue::Undecodable))
+    }
+
+    /// [`Self::decode`] of a message that [`decode_alone`] may have decoded
+    /// already.
+    fn decode_predecoded(
+        &mut self,
+        channel: &SelectedChannel,
+        is_static: bool,
+        message: (&[u8], i64),
+        decoded: Option<std::result::Result<Sample, MessageError>>,
+        out: &mut Vec<Sample>,
+    ) -> Result<std::result::Result<(), Issue>> {
+        let (data, log_time_ns) = message;
+        match decoded {
+            Some(sample) => Ok(self
+                .protobuf_sample(channel, data, sample)?
+                .map(|sample| out.extend(sample))),
+            None => self.decode(channel, is_static, data, log_time_ns, out),
+        }
     }
 
     /// Adds a `TFMessage`'s transforms to the tree; the poses they complete
@@ -421,6 +449,17 @@ impl SampleDecoder {
     }
 }
 
+/// A message decoded without the messages before it, where its kind allows
+/// (our protobuf messages): what the threads reading indexed chunks do.
+fn decode_alone(
+    kind: ChannelKind,
+    data: &[u8],
+    log_time_ns: i64,
+) -> Option<std::result::Result<Sample, MessageError>> {
+    matches!(kind, ChannelKind::WheelEncoders | ChannelKind::PoseInFrame)
+        .then(|| protobuf::decode(kind, data, log_time_ns))
+}
+
 /// The header and pose of a ROS 2 pose message (`PoseStamped`,
 /// `PoseWithCovarianceStamped`, `Odometry`'s `pose.pose`).
 pub(super) fn stamped_pose(
@@ -483,9 +522,84 @@ pub fn read_samples_until(
         }
         true
     };
+    // One message of a selected channel, in file order, whichever way the
+    // file is read.
+    let mut on_message = |stats: &mut SampleStats,
+                          (channel, is_static): (&SelectedChannel, bool),
+                          message: (&[u8], i64),
+                          decoded|
+     -> Result<Flow> {
+        let log_time_ns = message.1;
+        match decoder.decode_predecoded(channel, is_static, message, decoded, &mut samples)? {
+            Ok(()) => {}
+            Err(Issue::SkippedJointState) => stats.skipped_joint_states += 1,
+            Err(Issue::Undecodable(reason)) => {
+                stats.undecodable_messages += 1;
+                if stats.first_undecodable.is_none() {
+                    stats.first_undecodable = Some(format!(
+                        "{} at log time {log_time_ns} ns: {reason}",
+                        channel.topic
+                    ));
+                }
+            }
+        }
+        Ok(if count(stats, &mut samples) {
+            Flow::Continue
+        } else {
+            Flow::Stop
+        })
+    };
     for (index, file) in recording.files.iter().enumerate() {
         if stopped {
             break;
+        }
+        let is_wanted = |topic: &str, kind: Option<ChannelKind>| {
+            wanted
+                .iter()
+                .position(|(s, _)| s.topic == topic && Some(s.kind.schema_kind()) == kind)
+        };
+        // With a chunk index, the chunks holding the wanted channels are
+        // read apart and decoded on all cores.
+        let plan = recording
+            .indexes
+            .get(index)
+            .and_then(Option::as_ref)
+            .and_then(|index| {
+                chunks::plan(file, index, |c| {
+                    let kind =
+                        ChannelKind::of(&c.schema_name, &c.schema_encoding, &c.message_encoding);
+                    is_wanted(&c.topic, kind)
+                })
+            });
+        if let Some(plan) = plan {
+            let decode_slot = |slot: usize, data: &[u8], log_time_ns| {
+                decode_alone(wanted[slot].0.kind, data, log_time_ns)
+            };
+            let bytes_read = chunks::read_chunks(&plan, decode_slot, |chunk| {
+                if let Some(reason) = chunk.corrupt {
+                    stats.corrupt_chunks.push(Cut {
+                        file: file.clone(),
+                        offset: chunk.offset,
+                        reason,
+                    });
+                }
+                for message in chunk.messages {
+                    let data = &chunk.arena[message.data];
+                    let flow = on_message(
+                        &mut stats,
+                        wanted[message.slot],
+                        (data, message.log_time_ns),
+                        message.decoded,
+                    )?;
+                    if flow == Flow::Stop {
+                        stopped = true;
+                        return Ok(Flow::Stop);
+                    }
+                }
+                Ok::<_, ReadError>(Flow::Continue)
+            })?;
+            stats.bytes_read += bytes_read;
+            continue;
         }
         // Chunks whose index lists none of the wanted topics are not opened.
         let empty = std::collections::BTreeMap::new();
@@ -509,31 +623,16 @@ pub fn read_samples_until(
                     let (name, encoding) =
                         schemas.get(&channel.schema_id).cloned().unwrap_or_default();
                     let kind = ChannelKind::of(&name, &encoding, &channel.message_encoding);
-                    if let Some(&(selected, is_static)) = wanted.iter().find(|(s, _)| {
-                        s.topic == channel.topic && Some(s.kind.schema_kind()) == kind
-                    }) {
-                        channels.insert(channel.id, (selected, is_static));
+                    if let Some(at) = is_wanted(&channel.topic, kind) {
+                        channels.insert(channel.id, wanted[at]);
                     }
                 }
                 mcap::records::Record::Message { header, data } => {
-                    let Some(&(channel, is_static)) = channels.get(&header.channel_id) else {
+                    let Some(&channel) = channels.get(&header.channel_id) else {
                         return Ok(Flow::Continue);
                     };
                     let log_time_ns = i64::try_from(header.log_time).unwrap_or(i64::MAX);
-                    match decoder.decode(channel, is_static, &data, log_time_ns, &mut samples)? {
-                        Ok(()) => {}
-                        Err(Issue::SkippedJointState) => stats.skipped_joint_states += 1,
-                        Err(Issue::Undecodable(reason)) => {
-                            stats.undecodable_messages += 1;
-                            if stats.first_undecodable.is_none() {
-                                stats.first_undecodable = Some(format!(
-                                    "{} at log time {log_time_ns} ns: {reason}",
-                                    channel.topic
-                                ));
-                            }
-                        }
-                    }
-                    if !count(&mut stats, &mut samples) {
+                    if on_message(&mut stats, channel, (&data, log_time_ns), None)? == Flow::Stop {
                         stopped = true;
                         return Ok(Flow::Stop);
                     }

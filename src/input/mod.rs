@@ -9,6 +9,7 @@
 //! records and message encodings (protobuf, ROS 2 CDR) on the input side; it
 //! streams, never loading a whole file.
 
+mod chunks;
 pub mod clean;
 mod decode;
 mod peek;

@@ -40,18 +40,34 @@ enum ChunkOutcome {
 
 /// Visits the records of a chunk, decompressed and checked (size, CRC)
 /// before any is visited; for a `partial` chunk (the file ends inside it),
-/// every complete record. Every length is bounded by the chunk's declared
-/// uncompressed size, which is itself bounded, so a damaged size field
-/// cannot make the reader reserve exabytes.
+/// every complete record.
 fn chunk_records<E>(
     header: &ChunkHeader,
     data: &[u8],
     partial: bool,
     visit: &mut impl FnMut(Record<'_>) -> Result<Flow, E>,
 ) -> Result<ChunkOutcome, E> {
-    let corrupt = |reason: String| Ok(ChunkOutcome::Corrupt(reason));
+    match decompress_chunk(header, data, partial) {
+        Ok(records_bytes) => Ok(ChunkOutcome::Done(visit_chunk_content(
+            &records_bytes,
+            visit,
+        )?)),
+        Err(reason) => Ok(ChunkOutcome::Corrupt(reason)),
+    }
+}
+
+/// A chunk's records, decompressed and checked (size, CRC): its content,
+/// or why it is corrupt. For a `partial` chunk (the file ends inside it),
+/// whatever decompresses. Every length is bounded by the chunk's declared
+/// uncompressed size, which is itself bounded, so a damaged size field
+/// cannot make the reader reserve exabytes.
+pub(crate) fn decompress_chunk(
+    header: &ChunkHeader,
+    data: &[u8],
+    partial: bool,
+) -> Result<Vec<u8>, String> {
     if header.uncompressed_size > CHUNK_UNCOMPRESSED_LIMIT {
-        return corrupt(format!(
+        return Err(format!(
             "the chunk declares {} uncompressed bytes",
             header.uncompressed_size
         ));
@@ -61,16 +77,13 @@ fn chunk_records<E>(
         data
     } else {
         let length = usize::try_from(header.compressed_size).unwrap_or(usize::MAX);
-        match data.get(..length) {
-            Some(compressed) => compressed,
-            None => {
-                return corrupt(format!(
-                    "the chunk declares {} compressed bytes but holds {}",
-                    header.compressed_size,
-                    data.len()
-                ));
-            }
-        }
+        data.get(..length).ok_or_else(|| {
+            format!(
+                "the chunk declares {} compressed bytes but holds {}",
+                header.compressed_size,
+                data.len()
+            )
+        })?
     };
     let mut records_bytes = Vec::with_capacity(size);
     let decompressed = match header.compression.as_str() {
@@ -84,33 +97,42 @@ fn chunk_records<E>(
         "lz4" => lz4::Decoder::new(compressed)
             .and_then(|d| d.take(size as u64).read_to_end(&mut records_bytes))
             .map(drop),
-        other => return corrupt(format!("unsupported chunk compression {other:?}")),
+        other => return Err(format!("unsupported chunk compression {other:?}")),
     };
     if !partial {
         if let Err(e) = decompressed {
-            return corrupt(format!("{} decompression failed: {e}", header.compression));
+            return Err(format!("{} decompression failed: {e}", header.compression));
         }
         if records_bytes.len() != size {
-            return corrupt(format!(
+            return Err(format!(
                 "the chunk holds {} of its {size} uncompressed bytes",
                 records_bytes.len()
             ));
         }
         let crc = crc32fast::hash(&records_bytes);
         if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
-            return corrupt(format!(
+            return Err(format!(
                 "chunk CRC failed (expected {:08X}, got {crc:08X})",
                 header.uncompressed_crc
             ));
         }
     }
-    // The chunk's records, framed as MCAP records: parsed by the crate's reader.
+    Ok(records_bytes)
+}
+
+/// Visits the records framed in `records_bytes` (a chunk's content, or
+/// any run of records without the magic), parsed by the crate's reader,
+/// up to the first that does not parse.
+pub(crate) fn visit_chunk_content<E>(
+    records_bytes: &[u8],
+    visit: &mut impl FnMut(Record<'_>) -> Result<Flow, E>,
+) -> Result<Flow, E> {
     let options = LinearReaderOptions::default()
         .with_skip_start_magic(true)
         .with_skip_end_magic(true)
         .with_record_length_limit(records_bytes.len());
     let mut reader = LinearReader::new_with_options(options);
-    let mut input = records_bytes.as_slice();
+    let mut input = records_bytes;
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -123,7 +145,7 @@ fn chunk_records<E>(
                 match mcap::parse_record(opcode, data) {
                     Ok(record) => {
                         if visit(record)? == Flow::Stop {
-                            return Ok(ChunkOutcome::Done(Flow::Stop));
+                            return Ok(Flow::Stop);
                         }
                     }
                     // A record that does not parse in a chunk that passed its CRC
@@ -134,7 +156,7 @@ fn chunk_records<E>(
             Err(_) => break,
         }
     }
-    Ok(ChunkOutcome::Done(Flow::Continue))
+    Ok(Flow::Continue)
 }
 
 /// Whether the visitor wants more records.
@@ -167,6 +189,14 @@ pub(crate) struct ScanEnd {
     pub cut: Option<Cut>,
     /// Chunks skipped because they were corrupt.
     pub corrupt_chunks: Vec<Cut>,
+}
+
+/// What the report says of a corrupt chunk skipped.
+pub(crate) fn corrupt_chunk(error: &str, header: &ChunkHeader) -> String {
+    format!(
+        "corrupt chunk skipped ({error}); lost: {}",
+        time_range(header)
+    )
 }
 
 fn time_range(header: &ChunkHeader) -> String {
@@ -294,14 +324,12 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
                 }
                 // A chunk's records are checked (CRC, decompression) before
                 // any is used: a corrupt chunk is skipped whole.
-                let range = time_range(&header);
                 match chunk_records(&header, &data, false, &mut visit)? {
                     ChunkOutcome::Done(Flow::Stop) => return Ok(end),
                     ChunkOutcome::Done(Flow::Continue) => {}
-                    ChunkOutcome::Corrupt(error) => end.corrupt_chunks.push(cut(
-                        record_offset,
-                        format!("corrupt chunk skipped ({error}); lost: {range}"),
-                    )),
+                    ChunkOutcome::Corrupt(error) => end
+                        .corrupt_chunks
+                        .push(cut(record_offset, corrupt_chunk(&error, &header))),
                 }
             }
         }

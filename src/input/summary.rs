@@ -126,6 +126,11 @@ pub struct RecordingSummary {
     /// chunk's offset (empty when the file has no usable index).
     #[serde(skip)]
     pub chunk_topics: Vec<BTreeMap<u64, Vec<String>>>,
+    /// Per file, its chunk index and channels when its summary section has
+    /// them (`None` for a file read without one): what lets the chunks of
+    /// the wanted channels be read apart, and decoded in parallel.
+    #[serde(skip)]
+    pub(crate) indexes: Vec<Option<super::chunks::FileIndex>>,
 }
 
 impl RecordingSummary {
@@ -147,6 +152,7 @@ impl RecordingSummary {
             cut: None,
             corrupt_chunks: Vec::new(),
             chunk_topics: Vec::new(),
+            indexes: Vec::new(),
         }
     }
 
@@ -301,6 +307,7 @@ pub fn summarize(path: &Path) -> Result<RecordingSummary> {
     let (files, bag) = recording_files(path)?;
     let mut summary = RecordingSummary::empty(path, files.clone(), bag);
     summary.chunk_topics = vec![BTreeMap::new(); files.len()];
+    summary.indexes = vec![None; files.len()];
     // Channels are one across files when topic, schema and encodings agree.
     type Content = (String, String, String, String);
     let mut by_content: HashMap<Content, usize> = HashMap::new();
@@ -511,6 +518,9 @@ pub fn quick_summary(path: &Path) -> Result<RecordingSummary> {
                 })
                 .collect(),
         );
+        summary
+            .indexes
+            .push(super::chunks::FileIndex::of(&file.summary));
         summary.metadata.extend(file.metadata);
         summary
             .attachments

@@ -11,6 +11,7 @@ mod exact;
 mod faults;
 mod fuzz_regressions;
 mod independent;
+mod indexed_read;
 mod properties;
 mod real;
 mod rest_to_rest;
