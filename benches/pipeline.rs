@@ -10,7 +10,8 @@
 //! `.ci/python-checks` has installed them), and peak memory; then the table
 //! of every recording.
 //!
-//! Run with `cargo bench --bench pipeline` (`-- --quick` for small files).
+//! Run with `cargo bench --bench pipeline` (`-- --quick` for small files,
+//! `-- --headline` for the first table only).
 //! The recordings are cached in `target/bench-data/`.
 
 use std::{
@@ -448,6 +449,9 @@ fn main() {
     let out = out.to_str().unwrap();
     let runs = if quick { 1 } else { 3 };
     headline_ratios(&binary, &headline, out, runs);
+    if std::env::args().any(|a| a == "--headline") {
+        return;
+    }
     println!(
         "| recording | size (MiB) | bare read (s) | calibrate --report-only (s) | ratio | peak RSS (MiB) | bare copy (s) | calibrate + write-back (s) | ratio | peak RSS (MiB) |"
     );
