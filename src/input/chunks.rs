@@ -55,19 +55,19 @@ struct IndexedChunk {
 pub(crate) struct FileIndex {
     /// By offset.
     chunks: Vec<IndexedChunk>,
+    /// It lists every chunk the statistics count.
+    complete: bool,
     pub channels: BTreeMap<u16, IndexedChannel>,
 }
 
 impl FileIndex {
-    /// The index of a file's summary, when it lists every chunk the
-    /// statistics count.
+    /// The index of a file's summary, when it has one.
     pub(crate) fn of(summary: &mcap::Summary) -> Option<Self> {
         let stats = summary.stats.as_ref()?;
-        if summary.chunk_indexes.is_empty()
-            || stats.chunk_count as usize != summary.chunk_indexes.len()
-        {
+        if summary.chunk_indexes.is_empty() {
             return None;
         }
+        let complete = stats.chunk_count as usize == summary.chunk_indexes.len();
         let mut chunks: Vec<IndexedChunk> = summary
             .chunk_indexes
             .iter()
@@ -101,7 +101,24 @@ impl FileIndex {
                 (id, channel)
             })
             .collect();
-        Some(Self { chunks, channels })
+        Some(Self {
+            chunks,
+            complete,
+            channels,
+        })
+    }
+
+    /// Whether the chunk at `offset` is indexed with its channels and none
+    /// of them is on a topic that is `wanted`.
+    pub(crate) fn chunk_lacks(&self, offset: u64, wanted: impl Fn(&str) -> bool) -> bool {
+        let Ok(at) = self.chunks.binary_search_by_key(&offset, |c| c.offset) else {
+            return false;
+        };
+        self.chunks[at].channels.as_ref().is_some_and(|ids| {
+            !ids.iter()
+                .filter_map(|id| self.channels.get(id))
+                .any(|c| wanted(&c.topic))
+        })
     }
 }
 
@@ -127,6 +144,9 @@ pub(crate) fn plan<'a>(
     index: &'a FileIndex,
     slot: impl Fn(&IndexedChannel) -> Option<usize>,
 ) -> Option<Plan<'a>> {
+    if !index.complete {
+        return None;
+    }
     let slots: HashMap<u16, usize> = index
         .channels
         .iter()
@@ -258,10 +278,18 @@ pub(crate) fn read_chunks<E: From<ReadError>>(
         }
         let mut raw = Vec::new();
         for chunk in chunks.into_iter().flatten() {
-            let mut bytes = vec![0; usize::try_from(chunk.length).unwrap_or(usize::MAX)];
+            let length = usize::try_from(chunk.length).unwrap_or(usize::MAX);
+            let mut bytes = Vec::with_capacity(length);
             handle
                 .seek(SeekFrom::Start(chunk.offset))
-                .and_then(|_| handle.read_exact(&mut bytes))
+                .and_then(|_| (&mut handle).take(chunk.length).read_to_end(&mut bytes))
+                .and_then(|read| {
+                    if read == length {
+                        Ok(())
+                    } else {
+                        Err(std::io::ErrorKind::UnexpectedEof.into())
+                    }
+                })
                 .map_err(io_error)?;
             bytes_read += bytes.len() as u64;
             raw.push((chunk.offset, bytes));

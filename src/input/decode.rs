@@ -602,13 +602,9 @@ pub fn read_samples_until(
             continue;
         }
         // Chunks whose index lists none of the wanted topics are not opened.
-        let empty = std::collections::BTreeMap::new();
-        let chunk_topics = recording.chunk_topics.get(index).unwrap_or(&empty);
         let skip = |offset: u64| {
-            chunk_topics.get(&offset).is_some_and(|topics| {
-                !topics
-                    .iter()
-                    .any(|t| wanted.iter().any(|(s, _)| &s.topic == t))
+            recording.chunk_lacks(index, offset, |topic| {
+                wanted.iter().any(|(s, _)| s.topic == topic)
             })
         };
         // Channel ids are per file: match them by topic and schema as they come.

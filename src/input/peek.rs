@@ -65,13 +65,7 @@ pub fn peek(
     let mut tf_start: Option<i64> = None;
     let mut tf_done = tf_topics.is_empty();
     for (index, file) in summary.files.iter().enumerate() {
-        let empty = BTreeMap::new();
-        let chunk_topics = summary.chunk_topics.get(index).unwrap_or(&empty);
-        let skip = |offset: u64| {
-            chunk_topics
-                .get(&offset)
-                .is_some_and(|topics| !topics.iter().any(|t| wanted(t)))
-        };
+        let skip = |offset: u64| summary.chunk_lacks(index, offset, wanted);
         let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
         let mut channels: HashMap<u16, (String, ChannelKind)> = HashMap::new();
         scan_records_skipping(file, skip, |record| {

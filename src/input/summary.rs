@@ -122,13 +122,10 @@ pub struct RecordingSummary {
     pub cut: Option<Cut>,
     /// Chunks skipped because they were corrupt.
     pub corrupt_chunks: Vec<Cut>,
-    /// Per file, from its summary section: the topics of each chunk, by the
-    /// chunk's offset (empty when the file has no usable index).
-    #[serde(skip)]
-    pub chunk_topics: Vec<BTreeMap<u64, Vec<String>>>,
     /// Per file, its chunk index and channels when its summary section has
-    /// them (`None` for a file read without one): what lets the chunks of
-    /// the wanted channels be read apart, and decoded in parallel.
+    /// them (`None` for a file read without one): which chunks need not be
+    /// opened, and what lets the chunks of the wanted channels be read
+    /// apart and decoded in parallel.
     #[serde(skip)]
     pub(crate) indexes: Vec<Option<super::chunks::FileIndex>>,
 }
@@ -151,9 +148,22 @@ impl RecordingSummary {
             bytes_read: 0,
             cut: None,
             corrupt_chunks: Vec::new(),
-            chunk_topics: Vec::new(),
             indexes: Vec::new(),
         }
+    }
+
+    /// Whether file `file`'s index says the chunk at `offset` holds no
+    /// message on a topic that is `wanted` (so it need not be opened).
+    pub(crate) fn chunk_lacks(
+        &self,
+        file: usize,
+        offset: u64,
+        wanted: impl Fn(&str) -> bool,
+    ) -> bool {
+        self.indexes
+            .get(file)
+            .and_then(Option::as_ref)
+            .is_some_and(|index| index.chunk_lacks(offset, wanted))
     }
 
     /// The key/value pairs of the last metadata record named `name`.
@@ -306,7 +316,6 @@ pub fn for_each_record<E: From<ReadError>>(
 pub fn summarize(path: &Path) -> Result<RecordingSummary> {
     let (files, bag) = recording_files(path)?;
     let mut summary = RecordingSummary::empty(path, files.clone(), bag);
-    summary.chunk_topics = vec![BTreeMap::new(); files.len()];
     summary.indexes = vec![None; files.len()];
     // Channels are one across files when topic, schema and encodings agree.
     type Content = (String, String, String, String);
@@ -501,23 +510,6 @@ pub fn quick_summary(path: &Path) -> Result<RecordingSummary> {
             });
             summary.channels[at].message_count += count;
         }
-        let topic_of = |id: &u16| file.summary.channels.get(id).map(|c| c.topic.clone());
-        summary.chunk_topics.push(
-            file.summary
-                .chunk_indexes
-                .iter()
-                .filter(|c| !c.message_index_offsets.is_empty())
-                .map(|c| {
-                    (
-                        c.chunk_start_offset,
-                        c.message_index_offsets
-                            .keys()
-                            .filter_map(topic_of)
-                            .collect(),
-                    )
-                })
-                .collect(),
-        );
         summary
             .indexes
             .push(super::chunks::FileIndex::of(&file.summary));
