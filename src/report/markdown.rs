@@ -477,7 +477,7 @@ fn exact(report: &Report, umbmark: &Umbmark, out: &mut impl Write) -> io::Result
             )?;
             writeln!(
                 out,
-                "| E_max,syst after, leave-one-out (mm) | {} | {} | |\n",
+                "| E_max,syst after, leave-one-out (mm; built on means, it equals the in-sample figure to first order, so it cannot show over-fitting) | {} | {} | |\n",
                 honest.e_max_syst_after_loo_m.map_or_else(String::new, mm),
                 x.e_max_syst_after_loo_m.map_or_else(String::new, mm)
             )?;

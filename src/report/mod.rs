@@ -142,12 +142,17 @@ fn umbmark_summary(umbmark: &LapCalibration, out: &mut impl Write) -> io::Result
     }
     match &umbmark.exact {
         Ok(exact) => {
+            let held_out = exact.held_out.map_or_else(String::new, |held| {
+                format!(
+                    "; a held-out lap returns {:.1} mm from its start",
+                    held.after_m * 1e3
+                )
+            });
             writeln!(
                 out,
-                "  exact: {}; E_max,syst {:.1} mm after, {:.1} mm leave-one-out",
+                "  exact: {}; E_max,syst {:.1} mm after{held_out}",
                 with_errors(&exact.fit.errors, &exact.fit.standard_errors),
                 exact.figures_after.e_max_syst_m * 1e3,
-                exact.figures_loo.e_max_syst_m * 1e3
             )?;
         }
         Err(reason) => writeln!(out, "  exact: none, {reason}")?,
