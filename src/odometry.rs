@@ -311,6 +311,13 @@ impl UncertainReckoner {
         &self.reckoner
     }
 
+    /// The covariance so far, as [`UncertainReckoner::basis`] gives it,
+    /// leaving the steps of the covariance as they were (the travel not yet
+    /// stepped is stepped in a copy).
+    pub fn basis_so_far(&self) -> NoiseBasis {
+        self.clone().basis()
+    }
+
     /// The covariance so far, in the frame the integration started in.
     pub fn basis(&mut self) -> NoiseBasis {
         self.flush();

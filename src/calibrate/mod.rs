@@ -43,8 +43,8 @@ use rayon::prelude::*;
 pub use assemble::{Assembled, Run};
 pub use figures::{AfterFigures, ExactCalibration, LapNoise, Umbmark};
 pub use read_back::{
-    AfterCorrection, LapPaths, MAX_PATH_POINTS, ReadBack, ReadBackPlan, figures_with, lap_ellipses,
-    lap_paths_over,
+    AfterCorrection, ELLIPSE_SPACING_M, LapPaths, MAX_PATH_POINTS, ReadBack, ReadBackPlan,
+    figures_with, lap_ellipses, world_paths,
 };
 pub use recording::{
     Input, MeasuredLap, Recording, SkippedStretch, clean_options, raw_params, resolve_params,
@@ -55,7 +55,9 @@ pub use returns::MeasuredReturns;
 use crate::{
     calibrate::drive::{DriveCalibration, DriveData, DriveError},
     calibrate::exact::{ExactError, ExactOptions, WheelErrors},
-    calibrate::umbmark::{Correction, Direction, Figures, Nonsystematic, PerDirection},
+    calibrate::umbmark::{
+        Correction, Direction, Figures, Nonsystematic, PerDirection, ReturnError,
+    },
     calibrate::uncertainty::NoiseFit,
     config,
     diagnostics::{SkipReason, Warning},
@@ -329,18 +331,21 @@ pub fn combine(
         no_umbmark,
     } = assemble::assemble(recordings, returns)?;
     let robot = run.robot.clone();
-    let (laps, one_way_laps, umbmark) = match no_umbmark {
-        None => {
-            let (laps, calibration) = calibrate_laps(&run, laps)?;
-            (laps, Vec::new(), Ok(calibration))
-        }
-        Some(reason) => (Vec::new(), laps, Err(reason)),
+    // UMBmark's figures come from the laps' returns alone; the drive-wide
+    // fit starts from them, and the laps are read back once with both
+    // corrections.
+    let first = match no_umbmark {
+        None => Ok(Umbmark::of(&laps, &robot, run.square_side_m)),
+        Some(reason) => Err(reason),
     };
-    let start = umbmark.as_ref().map_or(WheelErrors::NONE, |u| WheelErrors {
-        e_d: u.figures.e_d,
-        e_b: u.figures.e_b,
-        e_s: 1.0,
-    });
+    let start = first
+        .as_ref()
+        .ok()
+        .map_or(WheelErrors::NONE, |u| WheelErrors {
+            e_d: u.figures.e_d,
+            e_b: u.figures.e_b,
+            e_s: 1.0,
+        });
     let drive = match returns {
         Some(returns) => Err(DriveError::NoGroundTruth {
             returns: returns.path.clone(),
@@ -348,6 +353,15 @@ pub fn combine(
         None => timed("drive-wide calibration", || {
             drive::calibrate(&robot, &drives, start, &drive_options)
         }),
+    };
+    let drive_odometry = drive.as_ref().ok().map(|d| d.odometry(&robot));
+    let (laps, one_way_laps, umbmark, drive_on_laps) = match first {
+        Ok(first) => {
+            let (laps, calibration, drive_on_laps) =
+                calibrate_laps(&run, laps, first, drive_odometry)?;
+            (laps, Vec::new(), Ok(calibration), drive_on_laps)
+        }
+        Err(reason) => (Vec::new(), laps, Err(reason), None),
     };
     let umbmark = match (umbmark, &drive) {
         (Ok(u), _) => Ok(u),
@@ -359,34 +373,46 @@ pub fn combine(
             });
         }
     };
-    let mut calibration = Calibration {
+    Ok(Calibration {
         run,
         laps,
         one_way_laps,
         umbmark,
         drive,
-        drive_on_laps: None,
-    };
-    if let (Ok(_), Ok(drive)) = (&calibration.umbmark, &calibration.drive) {
-        let odometry = drive.odometry(&calibration.run.robot);
-        calibration.drive_on_laps = Some(figures_with(&calibration, odometry)?);
-    }
-    Ok(calibration)
+        drive_on_laps,
+    })
 }
 
-/// UMBmark and what rests on the laps.
-fn calibrate_laps(run: &Run, laps: Vec<MeasuredLap>) -> Result<(Vec<Lap>, LapCalibration)> {
+/// UMBmark and what rests on the laps, and UMBmark's figures of the
+/// bump-free laps dead-reckoned with `drive` (the drive-wide calibration's
+/// odometry), when there is one.
+fn calibrate_laps(
+    run: &Run,
+    laps: Vec<MeasuredLap>,
+    umbmark: Umbmark,
+    drive: Option<OdometryParams>,
+) -> Result<(Vec<Lap>, LapCalibration, Option<Figures>)> {
     let (robot, square_side_m) = (&run.robot, run.square_side_m);
-    let umbmark = Umbmark::of(&laps, robot, square_side_m);
     let plan = ReadBackPlan {
         nominal: OdometryParams::nominal(robot),
         corrected: umbmark.corrected,
         leave_one_out: figures::leave_one_out_params(&laps, robot, square_side_m),
+        drive,
         exact: ExactOptions::default().for_laps(laps.iter().filter(|l| !l.bumps).count()),
         path_points: read_back::path_points(laps.len()),
+        ellipse_spacing_m: read_back::ELLIPSE_SPACING_M,
     };
     let read_back = timed("laps read back", || read_back::read_back(&laps, &plan))?;
-    let (after, leave_one_out, tracks) = split_read_back(read_back);
+    let (after, leave_one_out, tracks, with_drive) = split_read_back(read_back);
+    let drive_on_laps = drive.map(|drive| {
+        let mut errors = PerDirection::<Vec<ReturnError>>::default();
+        for (lap, error) in laps.iter().zip(&with_drive) {
+            if let (false, Some(error)) = (lap.bumps, error) {
+                errors.get_mut(lap.window.direction).push(*error);
+            }
+        }
+        Figures::compute(&errors.cw, &errors.ccw, square_side_m, drive.wheelbase_m)
+    });
     let after_figures = AfterFigures::of(
         &laps,
         &after,
@@ -423,13 +449,15 @@ fn calibrate_laps(run: &Run, laps: Vec<MeasuredLap>) -> Result<(Vec<Lap>, LapCal
             wheel_noise,
             exact,
         },
+        drive_on_laps,
     ))
 }
 
 type SplitReadBack = (
     Vec<AfterCorrection>,
-    Vec<Option<crate::calibrate::umbmark::ReturnError>>,
+    Vec<Option<ReturnError>>,
     Vec<Option<crate::calibrate::exact::LapTrack>>,
+    Vec<Option<ReturnError>>,
 );
 
 /// The read-back's parts, each one per lap.
@@ -439,6 +467,7 @@ fn split_read_back(read_back: Vec<ReadBack>) -> SplitReadBack {
         split.0.push(r.after);
         split.1.push(r.leave_one_out);
         split.2.push(r.track);
+        split.3.push(r.drive);
     }
     split
 }

@@ -10,7 +10,7 @@
 use nalgebra::Point2;
 use rayon::prelude::*;
 
-use super::{Calibration, MeasuredLap, Result, lap_sets};
+use super::{Calibration, Lap, MeasuredLap, Result, lap_sets};
 use crate::{
     calibrate::exact::{ExactOptions, LapTrack},
     calibrate::umbmark::{Figures, ReturnError, return_error},
@@ -32,10 +32,15 @@ pub struct ReadBackPlan {
     /// For each lap, the correction fitted without it; `None` altogether
     /// when a direction has fewer than two laps.
     pub leave_one_out: Option<Vec<Option<OdometryParams>>>,
+    /// The drive-wide calibration's odometry, judged on the bump-free laps.
+    pub drive: Option<OdometryParams>,
     /// How the exact fit's tracks are sampled.
     pub exact: ExactOptions,
     /// Points kept per plotted path.
     pub path_points: usize,
+    /// Travel between the covariances kept along a lap (for the ellipses
+    /// drawn along it), m.
+    pub ellipse_spacing_m: f64,
 }
 
 /// A lap dead-reckoned with the corrected parameters from its true start.
@@ -47,6 +52,10 @@ pub struct AfterCorrection {
     pub noise_basis: NoiseBasis,
     /// The lap's paths for plotting.
     pub paths: LapPaths,
+    /// The dead-reckoned position and covariance basis every
+    /// [`ReadBackPlan::ellipse_spacing_m`] of travel and at the end, in the
+    /// lap-start frame.
+    pub along: Vec<(Point2<f64>, NoiseBasis)>,
 }
 
 /// What reading a lap back gave.
@@ -58,6 +67,8 @@ pub struct ReadBack {
     pub leave_one_out: Option<ReturnError>,
     /// The nominal odometry's track for the exact fit (bump-free laps).
     pub track: Option<LapTrack>,
+    /// The return error with the drive-wide calibration (bump-free laps).
+    pub drive: Option<ReturnError>,
 }
 
 /// Reads every lap back once, in parallel.
@@ -82,11 +93,19 @@ fn read_back_lap(
         .collect();
     let mut uncertain =
         UncertainReckoner::chunked(plan.corrected, Pose2::identity(), COVARIANCE_CHUNK_M);
+    let mut along = Vec::new();
+    let (mut travelled_m, mut next_m) = (0.0, plan.ellipse_spacing_m);
     let corrected_path: Vec<Point2<f64>> = encoders
         .iter()
         .map(|s| {
-            uncertain.update(s);
-            uncertain.reckoner().position_m().into()
+            let step = uncertain.update(s);
+            let at = uncertain.reckoner().position_m().into();
+            travelled_m += step.distance_m.abs();
+            if travelled_m >= next_m {
+                along.push((at, uncertain.basis_so_far()));
+                next_m = travelled_m + plan.ellipse_spacing_m;
+            }
+            at
         })
         .collect();
     let reckoner = uncertain.reckoner();
@@ -108,10 +127,12 @@ fn read_back_lap(
         ),
         corrected: plotted(&corrected_path, per_path),
     };
-    let leave_one_out = leave_one_out.map(|params| {
+    let returned = |params| {
         let (calculated, turn) = integrate(params, &encoders);
         return_error(&lap.absolute_in_lap, &calculated, turn)
-    });
+    };
+    let leave_one_out = leave_one_out.map(returned);
+    let drive = plan.drive.filter(|_| !lap.bumps).map(returned);
     let track = (!lap.bumps).then(|| {
         LapTrack::new(
             lap.window.direction,
@@ -121,14 +142,18 @@ fn read_back_lap(
             &plan.exact,
         )
     });
+    let noise_basis = uncertain.basis();
+    along.push((uncertain.reckoner().position_m().into(), noise_basis));
     Ok(ReadBack {
         after: AfterCorrection {
             error,
-            noise_basis: uncertain.basis(),
+            noise_basis,
             paths,
+            along,
         },
         leave_one_out,
         track,
+        drive,
     })
 }
 
@@ -156,14 +181,16 @@ pub const MAX_PATH_POINTS: usize = 1500;
 /// bounded however many laps there are).
 pub const MAX_TOTAL_PATH_POINTS: usize = 300_000;
 
-/// The dead-reckoned positions of a lap over its `encoders` from its true
-/// start (world frame), one path per set of parameters.
-pub fn lap_paths_over<const N: usize>(
-    params: [OdometryParams; N],
-    lap: &MeasuredLap,
-    encoders: &[EncoderSample],
-) -> [Vec<Point2<f64>>; N] {
-    params.map(|params| positions(params, lap.start_in_world, encoders))
+/// A lap's plotted paths (ground truth, nominal and corrected dead
+/// reckoning from its true start) in the world frame.
+pub fn world_paths(lap: &Lap) -> [Vec<Point2<f64>>; 3] {
+    let start = lap.measured.start_in_world;
+    let paths = &lap.after.paths;
+    [&paths.truth, &paths.raw, &paths.corrected].map(|path| {
+        path.iter()
+            .map(|&(x, y)| start * Point2::new(x, y))
+            .collect()
+    })
 }
 
 /// The dead-reckoned position at each of `encoders` from `start`.
@@ -183,47 +210,29 @@ fn plotted(points: &[Point2<f64>], max: usize) -> Vec<(f64, f64)> {
     thin(points, max).iter().map(|p| (p.x, p.y)).collect()
 }
 
-/// Predicted 95% ellipses of a lap's dead reckoning with `params` from its
-/// true start, world frame: one each `spacing_m` of travel and one at the
-/// end (`own_ellipse`, the lap's own in its start frame, when it has one), each
-/// centred on the dead-reckoned position.
-pub fn lap_ellipses(
-    params: OdometryParams,
-    lap: &MeasuredLap,
-    encoders: &[EncoderSample],
-    noise: WheelNoise,
-    own_ellipse: Option<Ellipse>,
-    spacing_m: f64,
-) -> Vec<(Point2<f64>, Ellipse)> {
-    let start = lap.start_in_world;
-    let mut reckoner = UncertainReckoner::chunked(params, Pose2::identity(), COVARIANCE_CHUNK_M);
-    let place = |reckoner: &mut UncertainReckoner| {
-        let at = start * Point2::from(reckoner.reckoner().position_m());
-        let mut ellipse = ellipse_95(&reckoner.basis(), noise);
-        ellipse.angle_rad += start.rotation.angle();
-        (at, ellipse)
-    };
-    let mut ellipses = Vec::new();
-    let (mut travelled_m, mut next_m) = (0.0, spacing_m);
-    for sample in encoders {
-        let step = reckoner.update(sample);
-        travelled_m += step.distance_m.abs();
-        if travelled_m >= next_m {
-            ellipses.push(place(&mut reckoner));
-            next_m = travelled_m + spacing_m;
-        }
-    }
-    // The end's ellipse is the lap's own (the report's).
-    let (at, mut ellipse) = place(&mut reckoner);
-    if let Some(own) = own_ellipse {
-        ellipse = Ellipse {
-            angle_rad: own.angle_rad + start.rotation.angle(),
-            ..own
-        };
-    }
-    ellipses.push((at, ellipse));
-    ellipses
+/// Predicted 95% ellipses of a lap's corrected dead reckoning from its
+/// true start for the wheel noise `noise`, world frame: one each
+/// [`ReadBackPlan::ellipse_spacing_m`] of travel and one at the end (the
+/// lap's own, the report's, when it has one), each centred on the
+/// dead-reckoned position.
+pub fn lap_ellipses(lap: &Lap, noise: WheelNoise) -> Vec<(Point2<f64>, Ellipse)> {
+    let start = lap.measured.start_in_world;
+    let last = lap.after.along.len().saturating_sub(1);
+    lap.after
+        .along
+        .iter()
+        .enumerate()
+        .map(|(i, (at, basis))| {
+            let own = lap.noise.map(|n| n.ellipse_95).filter(|_| i == last);
+            let mut ellipse = own.unwrap_or_else(|| ellipse_95(basis, noise));
+            ellipse.angle_rad += start.rotation.angle();
+            (start * at, ellipse)
+        })
+        .collect()
 }
+
+/// Travel between the predicted 95% ellipses drawn along a lap, m.
+pub const ELLIPSE_SPACING_M: f64 = 0.5;
 
 /// Wheel travel over which the covariance takes one step, m (see
 /// [`UncertainReckoner::chunked`]).

@@ -16,7 +16,6 @@ use std::{
 
 use foxglove::messages::{PoseInFrame, SceneUpdate};
 use mcap::records::Record;
-use nalgebra::Point2;
 use prost::Message;
 
 use super::{
@@ -25,7 +24,7 @@ use super::{
     odometry_stream::{OdometryStreams, PoseWriter},
 };
 use crate::{
-    calibrate::{Calibration, Lap, Recording, lap_ellipses, lap_paths_over, umbmark::Correction},
+    calibrate::{Calibration, Lap, Recording, lap_ellipses, umbmark::Correction, world_paths},
     config::RobotParams,
     input::{self, DecodeOptions, SampleDecoder, SelectedChannel, clean::CleanOptions},
     math::Pose2,
@@ -42,8 +41,6 @@ pub const CORRECTED_ODOMETRY_TOPIC: &str = "/umbmark/odometry/corrected";
 pub const RAW_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom_raw";
 /// Topic of the corrected odometry as `nav_msgs/msg/Odometry`, for ROS 2 inputs.
 pub const CORRECTED_ROS2_ODOMETRY_TOPIC: &str = "/umbmark/odom";
-/// Travel between the predicted 95% ellipses drawn along a lap, m.
-pub const ELLIPSE_SPACING_M: f64 = 0.5;
 
 /// Topic of the laps scene.
 pub const LAPS_TOPIC: &str = "/umbmark/laps";
@@ -334,8 +331,6 @@ fn scene_messages<'a>(
     frame_id: &str,
     first_time: u64,
 ) -> Vec<Pending<'a>> {
-    let nominal = OdometryParams::nominal(&calibration.run.robot);
-    let corrected = calibration.corrected_params();
     let noise = calibration
         .umbmark
         .as_ref()
@@ -349,26 +344,8 @@ fn scene_messages<'a>(
             log_time_ns: log_time(lap.measured.window.end_time_ns),
             channel: 0,
             data: Box::new(move || {
-                let measured = &lap.measured;
-                let truth: Vec<Point2<f64>> = measured
-                    .truth_path()?
-                    .iter()
-                    .map(|s| s.pose_in_world.translation.vector.into())
-                    .collect();
-                let encoders = measured.encoders()?;
-                let [raw, corrected_path] =
-                    lap_paths_over([nominal, corrected], measured, &encoders);
-                let ellipses = match noise {
-                    Some(noise) => lap_ellipses(
-                        corrected,
-                        measured,
-                        &encoders,
-                        noise,
-                        lap.noise.map(|n| n.ellipse_95),
-                        ELLIPSE_SPACING_M,
-                    ),
-                    None => Vec::new(),
-                };
+                let [truth, raw, corrected_path] = world_paths(lap);
+                let ellipses = noise.map_or_else(Vec::new, |noise| lap_ellipses(lap, noise));
                 Ok(encode(&render::lap_entity(
                     index + 1,
                     lap,
