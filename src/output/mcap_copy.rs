@@ -100,6 +100,8 @@ enum Sink {
 const BATCHES_IN_FLIGHT: usize = 4;
 /// Bytes of message data a batch collects before it is handed on.
 const BATCH_BYTES: usize = 1 << 20;
+/// Calls a batch collects before it is handed on.
+const BATCH_CALLS: usize = 8192;
 
 /// Calls on the writer, in order; messages' data in one buffer.
 #[derive(Default)]
@@ -108,27 +110,20 @@ struct Batch {
     data: Vec<u8>,
 }
 
-/// One call on the `mcap` writer.
+/// One call on the `mcap` writer (the rare ones boxed: a batch holds
+/// thousands of messages).
 enum Call {
-    Schema {
-        id: u16,
-        name: String,
-        encoding: String,
-        data: Vec<u8>,
-    },
-    Channel(mcap::records::Channel),
+    Schema(Box<(u16, mcap::records::SchemaHeader, Vec<u8>)>),
+    Channel(Box<mcap::records::Channel>),
     /// A message whose data ends at `end` in the batch's buffer (it starts
     /// where the one before ended).
     Message {
         header: mcap::records::MessageHeader,
         end: usize,
     },
-    Attachment(mcap::Attachment<'static>),
-    Metadata(mcap::records::Metadata),
-    Private {
-        opcode: u8,
-        data: Vec<u8>,
-    },
+    Attachment(Box<mcap::Attachment<'static>>),
+    Metadata(Box<mcap::records::Metadata>),
+    Private(Box<(u8, Vec<u8>)>),
 }
 
 /// The writer was taken back already.
@@ -151,7 +146,7 @@ impl Drop for Sink {
 
 impl Batch {
     fn is_full(&self) -> bool {
-        self.data.len() >= BATCH_BYTES || self.calls.len() >= BATCH_BYTES / 16
+        self.data.len() >= BATCH_BYTES || self.calls.len() >= BATCH_CALLS
     }
 
     /// Makes the calls on `writer`.
@@ -159,14 +154,12 @@ impl Batch {
         let mut start = 0;
         for call in self.calls {
             match call {
-                Call::Schema {
-                    id,
-                    name,
-                    encoding,
-                    data,
-                } => writer
-                    .add_schema_with_id(id, &name, &encoding, &data)
-                    .map(drop)?,
+                Call::Schema(schema) => {
+                    let (id, header, data) = &*schema;
+                    writer
+                        .add_schema_with_id(*id, &header.name, &header.encoding, data)
+                        .map(drop)?
+                }
                 Call::Channel(c) => writer
                     .add_channel_with_id(
                         c.id,
@@ -182,8 +175,8 @@ impl Batch {
                 }
                 Call::Attachment(attachment) => writer.attach(&attachment)?,
                 Call::Metadata(metadata) => writer.write_metadata(&metadata)?,
-                Call::Private { opcode, data } => {
-                    writer.write_private_record(opcode, &data, Default::default())?
+                Call::Private(record) => {
+                    writer.write_private_record(record.0, &record.1, Default::default())?
                 }
             }
         }
@@ -347,12 +340,12 @@ impl McapCopy {
             .schema(name, encoding, data)
             .ok_or_else(|| self.mcap_error(mcap::McapError::TooManySchemas))?;
         if new {
-            self.call(Call::Schema {
+            let header = mcap::records::SchemaHeader {
                 id,
                 name: name.to_string(),
                 encoding: encoding.to_string(),
-                data: data.to_vec(),
-            })?;
+            };
+            self.call(Call::Schema(Box::new((id, header, data.to_vec()))))?;
         }
         Ok(id)
     }
@@ -370,13 +363,13 @@ impl McapCopy {
             .channel(schema_id, topic, message_encoding, metadata)
             .ok_or_else(|| self.mcap_error(mcap::McapError::TooManyChannels))?;
         if new {
-            self.call(Call::Channel(mcap::records::Channel {
+            self.call(Call::Channel(Box::new(mcap::records::Channel {
                 id,
                 schema_id,
                 topic: topic.to_string(),
                 message_encoding: message_encoding.to_string(),
                 metadata: metadata.clone(),
-            }))?;
+            })))?;
         }
         Ok(id)
     }
@@ -427,19 +420,18 @@ impl McapCopy {
                 }
             },
             Record::Attachment { header, data, .. } => {
-                self.call(Call::Attachment(mcap::Attachment {
+                self.call(Call::Attachment(Box::new(mcap::Attachment {
                     log_time: header.log_time,
                     create_time: header.create_time,
                     name: header.name.clone(),
                     media_type: header.media_type.clone(),
                     data: std::borrow::Cow::Owned(data.to_vec()),
-                }))?
+                })))?
             }
-            Record::Metadata(metadata) => self.call(Call::Metadata(metadata.clone()))?,
-            Record::Unknown { opcode, data } if *opcode >= 0x80 => self.call(Call::Private {
-                opcode: *opcode,
-                data: data.to_vec(),
-            })?,
+            Record::Metadata(metadata) => self.call(Call::Metadata(Box::new(metadata.clone())))?,
+            Record::Unknown { opcode, data } if *opcode >= 0x80 => {
+                self.call(Call::Private(Box::new((*opcode, data.to_vec()))))?
+            }
             _ => {}
         }
         Ok(())
@@ -477,21 +469,21 @@ impl McapCopy {
         log_time_ns: u64,
         data: &[u8],
     ) -> Result<()> {
-        self.call(Call::Attachment(mcap::Attachment {
+        self.call(Call::Attachment(Box::new(mcap::Attachment {
             log_time: log_time_ns,
             create_time: log_time_ns,
             name: name.to_string(),
             media_type: media_type.to_string(),
             data: std::borrow::Cow::Owned(data.to_vec()),
-        }))
+        })))
     }
 
     /// Adds a metadata record.
     pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<()> {
-        self.call(Call::Metadata(mcap::records::Metadata {
+        self.call(Call::Metadata(Box::new(mcap::records::Metadata {
             name: name.to_string(),
             metadata: values,
-        }))
+        })))
     }
 
     /// Finishes the file (summary, indexes) and renames it into place.
