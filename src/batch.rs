@@ -3,10 +3,16 @@
 //! run's outputs, and the summary over all of them. One run failing does
 //! not stop the others.
 //!
+//! A batch may be split over machines: `--shard K/N` keeps the runs whose
+//! name hashes to K, and [`summarize`] merges the run folders the shards
+//! wrote (each holds its `run.json`) into the summary one machine would
+//! have written.
+//!
 //! In: input paths (files and folders) and [`BatchOptions`]. Out: per run
-//! `report.json`, `report.md`, `return-errors.svg`, `paths.svg` and the
-//! calibrated MCAP copies under `<out>/<run>/`; `<out>/summary.json` and
-//! `<out>/summary.md`; a [`RunResult`] per run.
+//! `run.json`, `report.json`, `report.md`, `return-errors.svg`, `paths.svg`
+//! and the calibrated MCAP copies under `<out>/<run>/`; `<out>/summary.json`,
+//! `<out>/summary.md` and, when runs name their robot, `<out>/fleet.md` and
+//! `<out>/trends.svg`; a [`RunResult`] per run.
 
 use std::{
     collections::BTreeSet,
@@ -22,6 +28,7 @@ use crate::{
     calibrate::umbmark::Direction,
     calibrate::{self, CalibrateOptions, Calibration, Input},
     config::RobotParams,
+    fleet::{self, RobotIdOptions, Tracked},
     input, output,
     output::annotated::ExportOptions,
     report::{self, json::Report, plots},
@@ -49,10 +56,12 @@ pub struct BatchOptions {
     pub report_only: bool,
     /// The node the `controller.yaml` parameters are for.
     pub controller_node: String,
+    /// How each run's robot is named.
+    pub robot_ids: RobotIdOptions,
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
     /// Calibrated, nothing lost.
@@ -64,12 +73,22 @@ pub enum Status {
 }
 
 /// A row of the summary: one run's figures.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunRow {
     /// The run.
     pub name: String,
     /// Its recordings.
     pub inputs: Vec<PathBuf>,
+    /// The robot it calibrated, when the run names one (see
+    /// [`RobotIdOptions`]).
+    #[serde(default)]
+    pub robot_id: Option<String>,
+    /// When it was recorded: the first message's log time, UTC (RFC 3339).
+    #[serde(default)]
+    pub recorded: Option<String>,
+    /// The calibration followed over time.
+    #[serde(default)]
+    pub tracked: Option<Tracked>,
     /// How it ended.
     pub status: Status,
     /// Why it failed, or what was lost.
@@ -107,7 +126,7 @@ pub struct RunRow {
     pub drive_holdout_after_m: Option<f64>,
     /// Why the run has no drive-wide calibration.
     pub drive_refused: Option<String>,
-    /// The run's report.
+    /// The run's report, relative to the batch's output folder.
     pub report: Option<PathBuf>,
 }
 
@@ -117,6 +136,9 @@ impl RunRow {
         Self {
             name,
             inputs,
+            robot_id: None,
+            recorded: None,
+            tracked: None,
             status: Status::Failed,
             note,
             laps_cw: 0,
@@ -166,6 +188,9 @@ pub enum RunError {
     /// Its measured returns give no calibration.
     #[error(transparent)]
     Returns(#[from] calibrate::returns::ReturnsRunError),
+    /// It failed where it ran (its record says why).
+    #[error("{0}")]
+    Recorded(String),
 }
 
 /// Plans the runs of a batch: the recordings found among `paths` (see
@@ -294,6 +319,11 @@ fn write_outputs(
 /// UMBmark of measured returns alone (`calibrate --returns FILE --robot
 /// ROBOT`), written as a run named after the file's stem.
 pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> RunResult {
+    let result = calibrate_returns(path, robot, options);
+    with_record(result, &options.out)
+}
+
+fn calibrate_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> RunResult {
     let name = path.file_stem().map_or_else(
         || "returns".to_string(),
         |s| s.to_string_lossy().into_owned(),
@@ -312,12 +342,20 @@ pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> 
             let f = &returns.figures;
             let c = &returns.correction;
             row.status = Status::Ok;
+            row.robot_id = options.robot_ids.robot_of(&path.display().to_string(), &[]);
+            row.tracked = Some(Tracked {
+                source: fleet::TrackedSource::Umbmark,
+                e_d: f.e_d,
+                e_b: f.e_b,
+                e_s: None,
+                standard_errors: None,
+            });
             row.laps_cw = f.cw.runs;
             row.laps_ccw = f.ccw.runs;
             row.e_max_syst_m = Some(f.e_max_syst_m);
             row.e_d = Some(f.e_d);
             row.e_b = Some(f.e_b);
-            row.report = Some(folder.join("report.json"));
+            row.report = Some(Path::new(&name).join("report.json"));
             let text = format!(
                 "{}\n  measured returns: {} cw, {} ccw\n  centres of gravity: cw ({:+.1}, {:+.1}) mm, ccw ({:+.1}, {:+.1}) mm\n  E_max,syst {:.1} mm (drive the square again with the correction to measure it after)\n  alpha {:.4} deg, beta {:.4} deg; E_d {:.6}, E_b {:.6}\n  corrected: wheelbase {:.2} mm, D_L {:.3} mm, D_R {:.3} mm (c_L {:.6}, c_R {:.6})\n  report: {}\n",
                 path.display(),
@@ -401,14 +439,29 @@ fn write_returns(
     Ok(())
 }
 
-/// Calibrates one run and writes its outputs.
+/// Calibrates one run and writes its outputs, and its record
+/// (`<out>/<run>/run.json`) whether it failed or not.
 pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
+    with_record(calibrate_run(run, options), &options.out)
+}
+
+fn calibrate_run(run: &Run, options: &BatchOptions) -> RunResult {
     let inputs: Vec<PathBuf> = run.inputs.iter().map(|i| i.path.clone()).collect();
-    let failed = |error: RunError| RunResult {
-        row: RunRow::failed(run.name.clone(), inputs.clone(), Some(error.to_string())),
-        text: String::new(),
-        diagnostics: Vec::new(),
-        error: Some(Arc::new(error)),
+    let failed = |error: RunError| {
+        let mut row = RunRow::failed(run.name.clone(), inputs.clone(), Some(error.to_string()));
+        row.robot_id = fleet::identify(
+            &options.robot_ids,
+            inputs
+                .iter()
+                .map(|p| (p.to_str().unwrap_or_default(), &[][..], None)),
+        )
+        .robot_id;
+        RunResult {
+            row,
+            text: String::new(),
+            diagnostics: Vec::new(),
+            error: Some(Arc::new(error)),
+        }
     };
     let calibration = match calibrate::calibrate(&run.inputs, &options.calibrate) {
         Ok(calibration) => calibration,
@@ -426,6 +479,29 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         writeln!(text, "  recording: {}", copy.display()).expect("writing to a Vec");
     }
     let lost = calibration.lost_something();
+    let paths: Vec<String> = calibration
+        .run
+        .recordings
+        .iter()
+        .map(|r| r.input.path.display().to_string())
+        .collect();
+    let identity = fleet::identify(
+        &options.robot_ids,
+        calibration
+            .run
+            .recordings
+            .iter()
+            .zip(&paths)
+            .map(|(r, path)| {
+                (
+                    path.as_str(),
+                    &r.summary.metadata[..],
+                    r.summary.start_time_ns,
+                )
+            }),
+    );
+    let mut diagnostics = report::diagnostics(&calibration);
+    diagnostics.extend(identity.warnings);
     let umbmark = calibration.umbmark.as_ref().ok();
     let exact = umbmark.and_then(|u| u.exact.as_ref().ok());
     let drive = calibration.drive.as_ref().ok();
@@ -433,6 +509,9 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
         row: RunRow {
             name: run.name.clone(),
             inputs,
+            robot_id: identity.robot_id,
+            recorded: identity.recorded,
+            tracked: Tracked::of(&calibration),
             status: if lost { Status::Partial } else { Status::Ok },
             note: lost.then(|| {
                 let skipped = calibration.run.skipped.len();
@@ -470,12 +549,54 @@ pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
             drive: drive.map(|d| d.errors),
             drive_holdout_after_m: drive.and_then(|d| d.holdout.after_m),
             drive_refused: calibration.drive.as_ref().err().map(ToString::to_string),
-            report: Some(report_path),
+            report: Some(Path::new(&run.name).join("report.json")),
         },
         text: String::from_utf8(text).expect("the summary is UTF-8"),
-        diagnostics: report::diagnostics(&calibration),
+        diagnostics,
         error: None,
     }
+}
+
+/// What a run's folder keeps of it (`run.json`): its summary row, its
+/// summary text and its diagnostics, from which [`summarize`] rebuilds the
+/// batch's summary wherever the run was calibrated.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunRecord {
+    /// The version of this layout.
+    pub schema_version: u32,
+    /// The run's row of the summary.
+    pub row: RunRow,
+    /// Its summary for people (empty when it failed).
+    pub text: String,
+    /// Its warnings.
+    pub diagnostics: Vec<String>,
+}
+
+/// The version of [`RunRecord`]'s layout.
+pub const RUN_RECORD_VERSION: u32 = 1;
+/// The name of a run folder's record.
+pub const RUN_RECORD: &str = "run.json";
+
+/// `result` with its record written into its folder under `out`; a record
+/// that cannot be written fails the run.
+fn with_record(mut result: RunResult, out: &Path) -> RunResult {
+    let record = RunRecord {
+        schema_version: RUN_RECORD_VERSION,
+        row: result.row.clone(),
+        text: result.text.clone(),
+        diagnostics: result.diagnostics.clone(),
+    };
+    let mut json = serde_json::to_string_pretty(&record).expect("records serialise");
+    json.push('\n');
+    let path = out.join(&result.row.name).join(RUN_RECORD);
+    if let Err(error) = output::write_file(&path, json.as_bytes()) {
+        let error = RunError::Output(output::OutputError::Write(error));
+        result.row.status = Status::Failed;
+        result.row.note = Some(error.to_string());
+        result.text.clear();
+        result.error = Some(Arc::new(error));
+    }
+    result
 }
 
 /// Runs every run of a batch in parallel; `done` is called as each
@@ -494,17 +615,219 @@ pub fn run_all(
         .collect()
 }
 
-/// Writes `summary.json` and `summary.md` of a batch into the output folder.
-pub fn write_summary(results: &[RunResult], out: &Path) -> output::Result<()> {
-    let rows: Vec<&RunRow> = results.iter().map(|r| &r.row).collect();
+/// Writes the summary of a batch into the output folder: `summary.json`
+/// and `summary.md` (the runs by name, whatever order they ran in) and,
+/// when runs name their robot, `fleet.md` and `trends.svg`.
+pub fn write_summary<'a>(
+    rows: impl IntoIterator<Item = &'a RunRow>,
+    out: &Path,
+) -> output::OutputResult<()> {
+    let mut rows: Vec<&RunRow> = rows.into_iter().collect();
+    rows.sort_by(|a, b| a.name.cmp(&b.name));
     let json = serde_json::json!({ "schema_version": 1, "runs": rows });
     let mut text = serde_json::to_string_pretty(&json).expect("rows serialise");
     text.push('\n');
-    output::write_file(&out.join("summary.json"), text.as_bytes())?;
     let mut md = Vec::new();
     render_summary_markdown(&rows, &mut md).expect("writing to a Vec");
-    output::write_file(&out.join("summary.md"), &md)?;
+    let mut files = vec![("summary.json", text.into_bytes()), ("summary.md", md)];
+    let (robots, unnamed) = fleet::by_robot(rows.iter().copied());
+    if !robots.is_empty() {
+        let mut fleet_md = Vec::new();
+        report::fleet::render(&robots, &unnamed, &mut fleet_md).expect("writing to a Vec");
+        files.push(("fleet.md", fleet_md));
+        if let Some(svg) = plots::trends_svg(&robots) {
+            let svg = svg.map_err(|source| output::OutputError::Render {
+                figure: "trends.svg".to_string(),
+                source,
+            })?;
+            files.push(("trends.svg", svg.into_bytes()));
+        }
+    }
+    for (name, bytes) in &files {
+        output::write_file(&out.join(name), bytes)?;
+    }
     Ok(())
+}
+
+/// One shard of a batch split over `count` machines (`--shard K/N`, K from
+/// 0): the runs whose name's CRC-32 (IEEE, as `zlib.crc32`) leaves `index`
+/// divided by `count`. A run stays in its shard when recordings are added
+/// or removed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// K, from 0.
+    pub index: u32,
+    /// N.
+    pub count: u32,
+}
+
+impl Shard {
+    /// Whether the run named `name` is in this shard.
+    pub fn holds(&self, name: &str) -> bool {
+        crc32fast::hash(name.as_bytes()) % self.count == self.index
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let bad = || format!("{text:?}: a shard is K/N, K from 0 to N - 1 (0/4 to 3/4)");
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count): (u32, u32) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Why the run folders of a batch cannot be merged.
+#[derive(Debug, thiserror::Error)]
+// Variant fields are named in the messages; they need no documentation of their own.
+#[allow(missing_docs)]
+pub enum SummarizeError {
+    /// A folder or record cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A record is not a run record.
+    #[error("{path}: not a run record: {reason}")]
+    Record { path: PathBuf, reason: String },
+    /// A folder holds no run folder.
+    #[error("{path}: no run folder (a folder with {RUN_RECORD}) in it")]
+    NoRuns { path: PathBuf },
+    /// Two folders hold a run of the same name.
+    #[error("run {name} is in both {first} and {second}: merge each run once")]
+    Duplicate {
+        name: String,
+        first: PathBuf,
+        second: PathBuf,
+    },
+}
+
+/// The run records under `folders`: each folder is a run folder (it holds
+/// `run.json`) or holds run folders. Sorted by run name; a run found twice
+/// is an error.
+pub fn read_run_records(folders: &[PathBuf]) -> Result<Vec<RunRecord>, SummarizeError> {
+    let mut found: std::collections::BTreeMap<String, (PathBuf, RunRecord)> = Default::default();
+    for folder in folders {
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| SummarizeError::Io { path, source }
+        };
+        let mut records = Vec::new();
+        if folder.join(RUN_RECORD).is_file() {
+            records.push(folder.join(RUN_RECORD));
+        } else {
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(folder)
+                .map_err(io(folder))?
+                .map(|e| e.map(|e| e.path()))
+                .collect::<Result<_, _>>()
+                .map_err(io(folder))?;
+            entries.sort();
+            records.extend(
+                entries
+                    .into_iter()
+                    .map(|e| e.join(RUN_RECORD))
+                    .filter(|r| r.is_file()),
+            );
+        }
+        if records.is_empty() {
+            return Err(SummarizeError::NoRuns {
+                path: folder.clone(),
+            });
+        }
+        for path in records {
+            let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+            let record: RunRecord =
+                serde_json::from_str(&text).map_err(|e| SummarizeError::Record {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                })?;
+            if record.schema_version != RUN_RECORD_VERSION {
+                return Err(SummarizeError::Record {
+                    path,
+                    reason: format!(
+                        "schema_version {} (this umbmark reads {RUN_RECORD_VERSION})",
+                        record.schema_version
+                    ),
+                });
+            }
+            let name = record.row.name.clone();
+            if let Some((first, _)) = found.get(&name) {
+                return Err(SummarizeError::Duplicate {
+                    name,
+                    first: first.clone(),
+                    second: path,
+                });
+            }
+            found.insert(name, (path, record));
+        }
+    }
+    Ok(found.into_values().map(|(_, record)| record).collect())
+}
+
+/// The rows of an earlier summary: its `summary.json`, or a folder holding
+/// one (`check --baseline`).
+pub fn read_summary(path: &Path) -> Result<Vec<RunRow>, SummarizeError> {
+    #[derive(serde::Deserialize)]
+    struct Summary {
+        schema_version: u32,
+        runs: Vec<RunRow>,
+    }
+    let file = if path.is_dir() {
+        path.join("summary.json")
+    } else {
+        path.to_path_buf()
+    };
+    let text = std::fs::read_to_string(&file).map_err(|source| SummarizeError::Io {
+        path: file.clone(),
+        source,
+    })?;
+    let summary: Summary = serde_json::from_str(&text).map_err(|e| SummarizeError::Record {
+        path: file.clone(),
+        reason: format!("not an umbmark summary: {e}"),
+    })?;
+    if summary.schema_version != 1 {
+        return Err(SummarizeError::Record {
+            path: file,
+            reason: format!(
+                "summary schema_version {} (this umbmark reads 1)",
+                summary.schema_version
+            ),
+        });
+    }
+    Ok(summary.runs)
+}
+
+/// The results of the runs recorded under `folders` (see
+/// [`read_run_records`]), as the batch that calibrated them returned them.
+pub fn summarize(folders: &[PathBuf]) -> Result<Vec<RunResult>, SummarizeError> {
+    Ok(read_run_records(folders)?
+        .into_iter()
+        .map(|record| RunResult {
+            error: (record.row.status == Status::Failed).then(|| {
+                Arc::new(RunError::Recorded(
+                    record.row.note.clone().unwrap_or_default(),
+                ))
+            }),
+            row: record.row,
+            text: record.text,
+            diagnostics: record.diagnostics,
+        })
+        .collect())
 }
 
 fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::Result<()> {
@@ -546,4 +869,50 @@ fn render_summary_markdown(rows: &[&RunRow], out: &mut impl Write) -> std::io::R
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_split_by_the_names_crc() {
+        let shard: Shard = "2/4".parse().unwrap();
+        assert_eq!(shard, Shard { index: 2, count: 4 });
+        assert_eq!(shard.to_string(), "2/4");
+        for bad in ["4/4", "1/0", "-1/4", "1", "a/b", "1/4/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+        // CRC-32's check value: crc32("123456789") = 0xCBF43926, as zlib has it.
+        assert_eq!(0xCBF4_3926_u32 % 1000, 262);
+        assert!(
+            Shard {
+                index: 262,
+                count: 1000
+            }
+            .holds("123456789")
+        );
+        // Every name is in exactly one shard.
+        for name in ["a", "run-2", "robot-7_2026-12-01", ""] {
+            let holding = (0..7)
+                .filter(|&index| Shard { index, count: 7 }.holds(name))
+                .count();
+            assert_eq!(holding, 1, "{name}");
+        }
+    }
+
+    #[test]
+    fn a_row_survives_its_record() {
+        let row = RunRow {
+            e_d: Some(1.000_123_456_789_012_3),
+            e_max_syst_m: Some(0.1 + 0.2),
+            robot_id: Some("r7".into()),
+            recorded: Some("2026-12-01T10:00:00Z".into()),
+            ..RunRow::failed("run".into(), vec![PathBuf::from("s3://b/k.mcap")], None)
+        };
+        let json = serde_json::to_string(&row).unwrap();
+        let back: RunRow = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, row);
+        assert_eq!(back.e_d.unwrap().to_bits(), row.e_d.unwrap().to_bits());
+    }
 }

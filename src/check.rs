@@ -9,7 +9,12 @@
 
 use std::{collections::BTreeMap, fmt, path::Path};
 
-use crate::{batch::RunRow, config::ConfigError, diagnostics::Diagnostic};
+use crate::{
+    batch::RunRow,
+    config::ConfigError,
+    diagnostics::Diagnostic,
+    fleet::{Drift, ErrorName},
+};
 
 /// The outcome of one threshold for one run. Its `Display` is what a
 /// person reads; its [`Diagnostic::code`] what a machine does.
@@ -26,6 +31,9 @@ pub struct Verdict {
     /// The counts behind a counted value, in words (see
     /// [`Threshold::counted`]).
     pub counted: Option<String>,
+    /// For a drift threshold, the two calibrations compared (`run` is
+    /// then the robot).
+    pub drift: Option<Drift>,
 }
 
 /// What a run's value did against a limit.
@@ -96,6 +104,22 @@ impl fmt::Display for Verdict {
         };
         let (key, what) = (t.key, t.what);
         let by = |value: f64| (value - limit).abs();
+        if let (Some(d), Finding::Within { value } | Finding::Beyond { value }) =
+            (&self.drift, &self.finding)
+        {
+            let ((run0, date0, v0), (run1, date1, v1)) = (&d.before, &d.after);
+            write!(
+                f,
+                "robot {run}: {} moved by {:+.6} from {v0:.6} ({run0}, {date0}) to {v1:.6} ({run1}, {date1}), ",
+                d.error,
+                d.change()
+            )?;
+            return if self.passed() {
+                write!(f, "within {key} = {limit}")
+            } else {
+                write!(f, "more than {key} = {limit} by {:.6}", by(*value))
+            };
+        }
         match (&self.finding, &self.counted, t.bound) {
             (Finding::Unavailable { reason }, _, _) => write!(
                 f,
@@ -141,6 +165,16 @@ pub enum Bound {
     AtLeast,
 }
 
+/// What a threshold holds to its limit.
+#[derive(Debug, Clone, Copy)]
+pub enum Reading {
+    /// A figure of each run: its value, or why the run has none.
+    Run(fn(&RunRow) -> Result<f64, String>),
+    /// How far a robot's calibration moved since its last one (`check
+    /// --baseline`): the size of the change of this error.
+    Drift(ErrorName),
+}
+
 /// The values a limit may take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Range {
@@ -170,8 +204,8 @@ pub struct Threshold {
     pub bound: Bound,
     /// The values the limit may take.
     pub range: Range,
-    /// The run's value, or why the run has none.
-    pub read: fn(&RunRow) -> Result<f64, String>,
+    /// What is held to the limit.
+    pub read: Reading,
     /// For a value counted over the directions, the counts in words (the
     /// verdict says them instead of the value).
     pub counted: Option<fn(&RunRow) -> String>,
@@ -250,7 +284,7 @@ fn noise(value: Option<f64>) -> Result<f64, String> {
 }
 
 /// Every threshold, in the order verdicts, flags and the README list them.
-pub const THRESHOLDS: [Threshold; 12] = [
+pub const THRESHOLDS: [Threshold; 15] = [
     Threshold {
         key: "max_e_max_syst_m",
         unit: "M",
@@ -258,7 +292,7 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "E_max,syst > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| row.e_max_syst_m.map_or_else(|| missing("E_max,syst"), Ok),
+        read: Reading::Run(|row| row.e_max_syst_m.map_or_else(|| missing("E_max,syst"), Ok)),
         counted: None,
     },
     Threshold {
@@ -268,10 +302,10 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "E_max,syst after correction > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.e_max_syst_after_m
                 .map_or_else(|| missing("figure after correction"), Ok)
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -281,12 +315,12 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "E_max,syst after correction by leave-one-out > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.e_max_syst_after_loo_m.map_or_else(
                 || missing("leave-one-out figure (fewer than 2 laps a direction)"),
                 Ok,
             )
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -296,13 +330,13 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "the drive-wide calibration's RMS position error over held-out 10 m stretches > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.drive_holdout_after_m.ok_or_else(|| {
                 row.drive_refused.clone().unwrap_or_else(|| {
                     "the run has no held-out 10 m stretch of the drive".to_string()
                 })
             })
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -312,12 +346,12 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "the held-out laps end farther than limit from their start, on average, with the correction fitted without each (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.held_out_after_m.map_or_else(
                 || missing("held-out figure (fewer than 2 laps a direction)"),
                 Ok,
             )
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -327,11 +361,11 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "\\|E_d - 1\\| > limit",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.e_d
                 .map(|e| (e - 1.0).abs())
                 .map_or_else(|| missing("E_d"), Ok)
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -341,11 +375,11 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "\\|E_b - 1\\| > limit",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| {
+        read: Reading::Run(|row| {
             row.e_b
                 .map(|e| (e - 1.0).abs())
                 .map_or_else(|| missing("E_b"), Ok)
-        },
+        }),
         counted: None,
     },
     Threshold {
@@ -355,7 +389,7 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "E_max,syst after the exact calibration by leave-one-out > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| exact(row, row.exact_e_max_syst_after_loo_m),
+        read: Reading::Run(|row| exact(row, row.exact_e_max_syst_after_loo_m)),
         counted: None,
     },
     Threshold {
@@ -365,7 +399,7 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "\\|E_s - 1\\| of the exact calibration > limit",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| exact(row, row.exact_e_s.map(|e| (e - 1.0).abs())),
+        read: Reading::Run(|row| exact(row, row.exact_e_s.map(|e| (e - 1.0).abs()))),
         counted: None,
     },
     Threshold {
@@ -375,7 +409,7 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "the larger fitted wheel noise k_r, k_l > limit (m)",
         bound: Bound::AtMost,
         range: Range::NonNegative,
-        read: |row| noise(row.wheel_noise_m),
+        read: Reading::Run(|row| noise(row.wheel_noise_m)),
         counted: None,
     },
     Threshold {
@@ -385,7 +419,7 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "fewer laps than this share (0 to 1) inside their predicted 95% ellipse",
         bound: Bound::AtLeast,
         range: Range::Share,
-        read: |row| noise(row.share_inside_95),
+        read: Reading::Run(|row| noise(row.share_inside_95)),
         counted: None,
     },
     Threshold {
@@ -395,8 +429,38 @@ pub const THRESHOLDS: [Threshold; 12] = [
         fails_when: "fewer cw or ccw laps than this",
         bound: Bound::AtLeast,
         range: Range::Count,
-        read: |row| Ok(row.laps_cw.min(row.laps_ccw) as f64),
+        read: Reading::Run(|row| Ok(row.laps_cw.min(row.laps_ccw) as f64)),
         counted: Some(|row| format!("{} cw and {} ccw laps", row.laps_cw, row.laps_ccw)),
+    },
+    Threshold {
+        key: "max_ed_drift",
+        unit: "X",
+        what: "change of E_d since the robot's last calibration",
+        fails_when: "a robot's E_d moved by more than limit since its last calibration in `--baseline` (robots by robot id; the exact, else the drive-wide, else UMBmark's calibration)",
+        bound: Bound::AtMost,
+        range: Range::NonNegative,
+        read: Reading::Drift(ErrorName::Ed),
+        counted: None,
+    },
+    Threshold {
+        key: "max_eb_drift",
+        unit: "X",
+        what: "change of E_b since the robot's last calibration",
+        fails_when: "a robot's E_b moved by more than limit since its last calibration in `--baseline` (robots by robot id; the exact, else the drive-wide, else UMBmark's calibration)",
+        bound: Bound::AtMost,
+        range: Range::NonNegative,
+        read: Reading::Drift(ErrorName::Eb),
+        counted: None,
+    },
+    Threshold {
+        key: "max_es_drift",
+        unit: "X",
+        what: "change of E_s since the robot's last calibration",
+        fails_when: "a robot's E_s moved by more than limit since its last calibration in `--baseline` (robots by robot id; the exact, else the drive-wide, else UMBmark's calibration)",
+        bound: Bound::AtMost,
+        range: Range::NonNegative,
+        read: Reading::Drift(ErrorName::Es),
+        counted: None,
     },
 ];
 
@@ -478,9 +542,15 @@ impl Thresholds {
     }
 }
 
-/// The verdict of one threshold; a figure the run cannot give fails it.
-fn verdict(row: &RunRow, t: &'static Threshold, limit: f64) -> Verdict {
-    let finding = match ((t.read)(row), t.bound) {
+/// The verdict of one threshold of a run; a figure the run cannot give
+/// fails it.
+fn verdict(
+    row: &RunRow,
+    t: &'static Threshold,
+    read: fn(&RunRow) -> Result<f64, String>,
+    limit: f64,
+) -> Verdict {
+    let finding = match (read(row), t.bound) {
         (Err(reason), _) => Finding::Unavailable { reason },
         (Ok(value), Bound::AtMost) if value <= limit => Finding::Within { value },
         (Ok(value), Bound::AtLeast) if value >= limit => Finding::Within { value },
@@ -492,6 +562,7 @@ fn verdict(row: &RunRow, t: &'static Threshold, limit: f64) -> Verdict {
         limit,
         finding,
         counted: t.counted.map(|counted| counted(row)),
+        drift: None,
     }
 }
 
@@ -509,12 +580,52 @@ pub fn evaluate(row: &RunRow, thresholds: &Thresholds) -> Vec<Verdict> {
                     .unwrap_or_else(|| "unknown error".to_string()),
             },
             counted: None,
+            drift: None,
         }];
     }
     THRESHOLDS
         .iter()
-        .filter_map(|t| Some(verdict(row, t, thresholds.limit(t.key)?)))
+        .filter_map(|t| match t.read {
+            Reading::Run(read) => Some(verdict(row, t, read, thresholds.limit(t.key)?)),
+            Reading::Drift(_) => None,
+        })
         .collect()
+}
+
+/// The drift thresholds set among `thresholds`.
+pub fn drift_thresholds(thresholds: &Thresholds) -> Vec<&'static str> {
+    THRESHOLDS
+        .iter()
+        .filter(|t| matches!(t.read, Reading::Drift(_)) && thresholds.limit(t.key).is_some())
+        .map(|t| t.key)
+        .collect()
+}
+
+/// Holds each robot's drift (see [`crate::fleet::drifts`]) to the drift
+/// thresholds set: one verdict per robot and threshold.
+pub fn evaluate_drifts(drifts: &[Drift], thresholds: &Thresholds) -> Vec<Verdict> {
+    let mut verdicts = Vec::new();
+    for t in &THRESHOLDS {
+        let (Reading::Drift(error), Some(limit)) = (t.read, thresholds.limit(t.key)) else {
+            continue;
+        };
+        for drift in drifts.iter().filter(|d| d.error == error) {
+            let value = drift.change().abs();
+            verdicts.push(Verdict {
+                run: drift.robot_id.clone(),
+                threshold: Some(t),
+                limit,
+                finding: if value <= limit {
+                    Finding::Within { value }
+                } else {
+                    Finding::Beyond { value }
+                },
+                counted: None,
+                drift: Some(drift.clone()),
+            });
+        }
+    }
+    verdicts
 }
 
 #[cfg(test)]
@@ -534,6 +645,9 @@ mod tests {
         RunRow {
             name: "run".into(),
             inputs: vec![],
+            robot_id: None,
+            recorded: None,
+            tracked: None,
             status: Status::Ok,
             note: None,
             laps_cw: 5,

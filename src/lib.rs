@@ -29,6 +29,7 @@ pub mod calibrate;
 pub mod check;
 pub mod config;
 pub mod diagnostics;
+pub mod fleet;
 pub mod input;
 pub mod interrupt;
 pub mod laps;

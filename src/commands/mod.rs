@@ -11,6 +11,7 @@ mod correct;
 mod info;
 mod runs;
 mod simulate;
+mod summarize;
 
 use std::path::{Path, PathBuf};
 
@@ -71,6 +72,8 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Simulate a robot driving the UMBmark square; write an MCAP recording.
     Simulate(Box<simulate::SimulateArgs>),
+    /// Merge the run folders of a batch's shards into one summary (and check them).
+    Summarize(summarize::SummarizeArgs),
 }
 
 /// Runs the command of `cli`.
@@ -81,6 +84,7 @@ pub fn run(cli: &Cli) -> Result<Outcome> {
         Command::Correct(args) => correct::run(args),
         Command::Info(args) => info::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Summarize(args) => summarize::run(args, cli.quiet),
     }
 }
 

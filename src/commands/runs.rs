@@ -10,8 +10,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use umbmark::{
-    batch::{self, BatchOptions},
+    batch::{self, BatchOptions, Shard},
     calibrate::CalibrateOptions,
+    fleet::{ROBOT_ID_KEY, ROBOT_ID_RECORD, RobotIdOptions},
     input::SelectOptions,
     output::annotated::ExportOptions,
 };
@@ -78,6 +79,56 @@ pub struct RunArgs {
     pub export: ExportArgs,
     #[command(flatten)]
     pub input: InputArgs,
+    /// Process only shard K of N (K from 0): the runs whose name's CRC-32
+    /// leaves K divided by N. The shards' run folders are merged with
+    /// `umbmark summarize`; a shard writes no summary of its own.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<Shard>,
+    #[command(flatten)]
+    pub fleet: FleetArgs,
+}
+
+/// How runs name their robot.
+#[derive(Debug, Args)]
+pub struct FleetArgs {
+    /// The robot every run calibrates.
+    #[arg(long, value_name = "ID")]
+    pub robot_id: Option<String>,
+    /// A regular expression over each recording's path whose first group
+    /// (or whole match) names the robot, e.g. `robots/([^/]+)/`.
+    #[arg(long, value_name = "REGEX", value_parser = regex_arg)]
+    pub robot_id_pattern: Option<regex::Regex>,
+    /// The metadata record and key that name the robot, when neither flag
+    /// above is given.
+    #[arg(long, value_name = "RECORD:KEY", default_value_t = format!("{ROBOT_ID_RECORD}:{ROBOT_ID_KEY}"), value_parser = record_key_arg)]
+    pub robot_id_key: String,
+}
+
+fn regex_arg(text: &str) -> Result<regex::Regex, String> {
+    regex::Regex::new(text).map_err(|e| e.to_string())
+}
+
+fn record_key_arg(text: &str) -> Result<String, String> {
+    match text.split_once(':') {
+        Some((record, key)) if !record.is_empty() && !key.is_empty() => Ok(text.to_string()),
+        _ => Err(format!(
+            "{text:?}: expected RECORD:KEY, e.g. {ROBOT_ID_RECORD}:{ROBOT_ID_KEY}"
+        )),
+    }
+}
+
+impl From<&FleetArgs> for RobotIdOptions {
+    fn from(args: &FleetArgs) -> Self {
+        let (record, key) = args
+            .robot_id_key
+            .split_once(':')
+            .expect("checked when parsed");
+        Self {
+            id: args.robot_id.clone(),
+            pattern: args.robot_id_pattern.clone(),
+            metadata: (record.to_string(), key.to_string()),
+        }
+    }
 }
 
 impl From<&RunArgs> for BatchOptions {
@@ -97,6 +148,7 @@ impl From<&RunArgs> for BatchOptions {
             out: args.out.out.clone(),
             report_only: args.report_only,
             controller_node: args.controller_node.clone(),
+            robot_ids: RobotIdOptions::from(&args.fleet),
         }
     }
 }
@@ -109,7 +161,22 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
     if let Some(returns) = args.returns.as_ref().filter(|_| args.inputs.is_empty()) {
         return run_returns(args, returns, &options);
     }
-    let runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
+    let mut runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
+    if let Some(shard) = args.shard {
+        let all = runs.len();
+        runs.retain(|run| shard.holds(&run.name));
+        if !quiet {
+            eprintln!(
+                "shard {shard}: {} of {all} runs{}",
+                runs.len(),
+                if runs.is_empty() {
+                    " (no run of this batch hashes to it)"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
     if let (Some(returns), true) = (&args.returns, runs.len() > 1) {
         anyhow::bail!(
             "{} measures the laps of one run, and the inputs are {} runs ({}): give one recording, or --group NAME to pool them",
@@ -138,7 +205,29 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
     });
     progress.finish_and_clear();
     let mut stdout = std::io::stdout().lock();
-    for result in &results {
+    print_results(&results, quiet, &mut stdout)?;
+    if umbmark::interrupt::requested() {
+        anyhow::bail!("interrupted: no summary written");
+    }
+    if let Some(shard) = args.shard {
+        writeln!(
+            stdout,
+            "shard {shard}: {} runs written to {}; merge the shards with `umbmark summarize`",
+            results.len(),
+            args.out.out.display()
+        )?;
+        return Ok(results);
+    }
+    write_summary(results, &args.out.out, &mut stdout)
+}
+
+/// Prints each run's summary on stdout, its error and warnings on stderr.
+pub(super) fn print_results(
+    results: &[batch::RunResult],
+    quiet: bool,
+    stdout: &mut impl Write,
+) -> Result<()> {
+    for result in results {
         match &result.error {
             Some(error) => eprintln!("error: {error}"),
             None => stdout.write_all(result.text.as_bytes())?,
@@ -149,19 +238,16 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
             }
         }
     }
-    if umbmark::interrupt::requested() {
-        anyhow::bail!("interrupted: no summary written");
-    }
-    write_summary(results, &args.out.out, &mut stdout)
+    Ok(())
 }
 
 /// Writes the batch summary and says where it is.
-fn write_summary(
+pub(super) fn write_summary(
     results: Vec<batch::RunResult>,
     out: &Path,
     stdout: &mut impl Write,
 ) -> Result<Vec<batch::RunResult>> {
-    batch::write_summary(&results, out)?;
+    batch::write_summary(results.iter().map(|r| &r.row), out)?;
     writeln!(stdout, "summary: {}", out.join("summary.md").display())?;
     Ok(results)
 }

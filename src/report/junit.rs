@@ -53,6 +53,7 @@ mod tests {
                 Finding::Beyond { value }
             },
             counted: None,
+            drift: None,
         };
         let xml = render(&[verdict(0.05), verdict(0.2)]);
         assert!(

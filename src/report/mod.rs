@@ -6,6 +6,7 @@
 //! so they are tested without files.
 
 pub mod controller;
+pub mod fleet;
 pub mod foxglove;
 pub mod info;
 pub mod json;

@@ -4,9 +4,12 @@
 //! and after correction with their centres of gravity (Borenstein & Feng's
 //! Fig. 5.10) and each lap's predicted 95% ellipse, `paths.svg`, the true,
 //! raw and corrected paths, and `drive-errors.svg`, the drive-wide
-//! calibration's held-out error against the distance travelled.
+//! calibration's held-out error against the distance travelled; and of a
+//! fleet, `trends.svg`, each robot's `E_d`, `E_b` and `E_s` over time with
+//! their standard errors.
 //!
-//! In: a [`Report`] and the laps' paths. Out: SVG text.
+//! In: a [`Report`] and the laps' paths, or the robots' histories. Out: SVG
+//! text.
 
 use plotters::{coord::types::RangedCoordf64, prelude::*};
 
@@ -14,6 +17,7 @@ use super::json::Report;
 use crate::{
     calibrate::umbmark::Direction,
     calibrate::{LapPaths, MAX_PATH_POINTS},
+    fleet::{ErrorName, RobotHistory, seconds_of},
     math::thin,
 };
 
@@ -364,4 +368,129 @@ pub fn paths_svg(laps: &[&LapPaths], title: &str) -> PlotResult<String> {
             Ok(())
         },
     )
+}
+
+/// Each robot's `E_d`, `E_b` and `E_s` over time (one panel each), with
+/// bars of one standard error; none when no robot has a dated calibration.
+pub fn trends_svg(robots: &[RobotHistory<'_>]) -> Option<PlotResult<String>> {
+    let series: Vec<(&str, Vec<(f64, &crate::fleet::Tracked)>)> = robots
+        .iter()
+        .map(|h| {
+            let points = h
+                .runs
+                .iter()
+                .filter_map(|r| Some((seconds_of(r.recorded.as_deref()?)?, r.tracked.as_ref()?)))
+                .collect();
+            (h.robot_id.as_str(), points)
+        })
+        .collect();
+    let times: Vec<f64> = series
+        .iter()
+        .flat_map(|(_, points)| points.iter().map(|(t, _)| *t))
+        .collect();
+    let first = times.iter().copied().reduce(f64::min)?;
+    let last = times.iter().copied().reduce(f64::max)?;
+    Some(trends(&series, first, last))
+}
+
+const DAY_S: f64 = 86_400.0;
+
+fn trends(
+    series: &[(&str, Vec<(f64, &crate::fleet::Tracked)>)],
+    first_s: f64,
+    last_s: f64,
+) -> PlotResult<String> {
+    let span_days = ((last_s - first_s) / DAY_S).max(1.0);
+    let x_range = -0.05 * span_days..span_days * 1.05;
+    let date = |days: &f64| {
+        chrono::DateTime::from_timestamp((first_s + days * DAY_S) as i64, 0)
+            .map_or_else(String::new, |t| t.format("%Y-%m-%d").to_string())
+    };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 1000)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let root = root
+            .titled(
+                "calibration over time (bars: one standard error)",
+                ("sans-serif", 20),
+            )
+            .map_err(err)?;
+        for (panel, error) in root.split_evenly((3, 1)).iter().zip(ErrorName::ALL) {
+            let values = series.iter().flat_map(|(_, points)| {
+                points.iter().filter_map(|(_, t)| {
+                    let v = t.value(error)?;
+                    let se = t.standard_error(error).unwrap_or(0.0);
+                    Some([v - se, v + se])
+                })
+            });
+            let (lo, hi) = values
+                .flatten()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v), hi.max(v))
+                });
+            let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (1.0, 1.0) };
+            let pad = ((hi - lo) * 0.1).max(1e-4);
+            let mut chart = ChartBuilder::on(panel)
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(80)
+                .build_cartesian_2d(x_range.clone(), (lo - pad)..(hi + pad))
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_labels(6)
+                .x_label_formatter(&date)
+                .y_desc(error.to_string())
+                .y_label_formatter(&|v| format!("{v:.5}"))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(err)?;
+            for (i, (robot, points)) in series.iter().enumerate() {
+                let color = Palette99::pick(i).to_rgba();
+                let at: Vec<(f64, f64, Option<f64>)> = points
+                    .iter()
+                    .filter_map(|(t, tracked)| {
+                        Some((
+                            (t - first_s) / DAY_S,
+                            tracked.value(error)?,
+                            tracked.standard_error(error),
+                        ))
+                    })
+                    .collect();
+                if at.is_empty() {
+                    continue;
+                }
+                chart
+                    .draw_series(LineSeries::new(at.iter().map(|(x, y, _)| (*x, *y)), color))
+                    .map_err(err)?
+                    .label(*robot)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2))
+                    });
+                chart
+                    .draw_series(
+                        at.iter()
+                            .map(|(x, y, _)| Circle::new((*x, *y), 3, color.filled())),
+                    )
+                    .map_err(err)?;
+                chart
+                    .draw_series(at.iter().filter_map(|(x, y, se)| {
+                        let se = (*se)?;
+                        Some(PathElement::new(vec![(*x, y - se), (*x, y + se)], color))
+                    }))
+                    .map_err(err)?;
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
 }

@@ -336,4 +336,7 @@ sim_parameters! {
     start_time_ns: i64 = 1_767_225_600_000_000_000; Any, // 2026-01-01T00:00:00Z
     /// Seed of the random numbers.
     seed: u64 = 1; Any,
+    /// The robot's id, written as `robot_id` in its `umbmark.robot` record
+    /// (none when empty).
+    robot_id: String = String::new(); Any,
 }

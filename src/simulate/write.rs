@@ -55,8 +55,15 @@ fn write_simulation(simulation: &Simulation, destination: &Path) -> Result<PathB
             name: name.to_string(),
             metadata: values,
         };
+        let mut robot = simulation.robot.to_metadata();
+        if !simulation.config.robot_id.is_empty() {
+            robot.insert(
+                crate::fleet::ROBOT_ID_KEY.to_string(),
+                simulation.config.robot_id.clone(),
+            );
+        }
         writer
-            .write_metadata(&metadata(ROBOT_RECORD, simulation.robot.to_metadata()))
+            .write_metadata(&metadata(ROBOT_RECORD, robot))
             .map_err(mcap_error)?;
         writer
             .write_metadata(&metadata(TRUTH_RECORD, truth_metadata(simulation)))

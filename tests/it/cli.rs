@@ -163,10 +163,19 @@ fn bad_parameters_name_the_key_and_the_file() {
         stderr.contains("wheelbase_m") && stderr.contains("robot.toml"),
         "{stderr}"
     );
-    assert!(
-        !dir.path().join("umbmark-clean").exists(),
-        "no output after an error"
-    );
+    only_the_failure_is_recorded(&dir.path().join("umbmark-clean"));
+}
+
+/// A run that failed leaves its record (`run.json`, which says why) and
+/// nothing else.
+fn only_the_failure_is_recorded(folder: &std::path::Path) {
+    let files: Vec<_> = std::fs::read_dir(folder)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(files, ["run.json"], "{}", folder.display());
+    let record = crate::common::json(&folder.join("run.json"));
+    assert_eq!(record["row"]["status"], "failed", "{record}");
 }
 
 #[test]
@@ -443,7 +452,7 @@ fn a_direction_without_laps_is_an_error() {
         stderr.contains("no ccw lap found") && stderr.contains("cw-only.mcap"),
         "{stderr}"
     );
-    assert!(!dir.path().join("cw-only").exists());
+    only_the_failure_is_recorded(&dir.path().join("cw-only"));
 }
 
 #[test]

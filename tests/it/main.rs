@@ -9,6 +9,7 @@ mod common;
 mod drive;
 mod exact;
 mod faults;
+mod fleet;
 mod fuzz_regressions;
 mod independent;
 mod indexed_read;

@@ -110,7 +110,8 @@ fn report_only_writes_no_recording() {
             "paths.svg",
             "report.json",
             "report.md",
-            "return-errors.svg"
+            "return-errors.svg",
+            "run.json"
         ]
     );
 }
