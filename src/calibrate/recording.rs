@@ -313,14 +313,16 @@ impl LapAssembler<'_> {
                 Found::Skipped(stretch) => self.skipped.push(stretch),
             }
         }
-        let latest = self.truth.latest_ns().unwrap_or(i64::MIN);
-        let (ready, waiting): (Vec<_>, Vec<_>) = self
-            .pending
-            .drain(..)
-            .partition(|w| self.without_truth || latest > w.rest_after_ns);
-        self.pending = waiting;
-        for window in ready {
-            self.measure(window);
+        if !self.pending.is_empty() {
+            let latest = self.truth.latest_ns().unwrap_or(i64::MIN);
+            let (ready, waiting): (Vec<_>, Vec<_>) = self
+                .pending
+                .drain(..)
+                .partition(|w| self.without_truth || latest > w.rest_after_ns);
+            self.pending = waiting;
+            for window in ready {
+                self.measure(window);
+            }
         }
         let keep_from = self
             .pending
