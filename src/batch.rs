@@ -29,7 +29,9 @@ use crate::{
     calibrate::{self, CalibrateOptions, Calibration, Input},
     config::RobotParams,
     fleet::{self, RobotIdOptions, Tracked},
-    input, output,
+    input,
+    input::remote::Location,
+    output,
     output::annotated::ExportOptions,
     report::{self, json::Report, plots},
 };
@@ -58,6 +60,20 @@ pub struct BatchOptions {
     pub controller_node: String,
     /// How each run's robot is named.
     pub robot_ids: RobotIdOptions,
+    /// Object storage the outputs go to: each run's folder is uploaded
+    /// from `out` (then a staging folder) when the run is done.
+    pub upload: Option<Location>,
+}
+
+impl BatchOptions {
+    /// How an output written at `path` (under `out`) is named to people:
+    /// its URL when the outputs go to object storage.
+    pub fn shown(&self, path: &Path) -> String {
+        match (&self.upload, path.strip_prefix(&self.out)) {
+            (Some(upload), Ok(relative)) => upload.child(&relative.to_string_lossy()).url,
+            _ => path.display().to_string(),
+        }
+    }
 }
 
 /// How a run ended.
@@ -320,7 +336,7 @@ fn write_outputs(
 /// ROBOT`), written as a run named after the file's stem.
 pub fn run_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> RunResult {
     let result = calibrate_returns(path, robot, options);
-    with_record(result, &options.out)
+    with_record(result, options)
 }
 
 fn calibrate_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -> RunResult {
@@ -375,7 +391,7 @@ fn calibrate_returns(path: &Path, robot: &RobotParams, options: &BatchOptions) -
                 c.right_wheel_diameter_m * 1e3,
                 c.c_l,
                 c.c_r,
-                folder.join("report.json").display()
+                options.shown(&folder.join("report.json"))
             );
             let diagnostics = if returns.headings_measured {
                 Vec::new()
@@ -442,7 +458,7 @@ fn write_returns(
 /// Calibrates one run and writes its outputs, and its record
 /// (`<out>/<run>/run.json`) whether it failed or not.
 pub fn run_one(run: &Run, options: &BatchOptions) -> RunResult {
-    with_record(calibrate_run(run, options), &options.out)
+    with_record(calibrate_run(run, options), options)
 }
 
 fn calibrate_run(run: &Run, options: &BatchOptions) -> RunResult {
@@ -474,9 +490,9 @@ fn calibrate_run(run: &Run, options: &BatchOptions) -> RunResult {
     };
     let mut text = Vec::new();
     report::summary(&calibration, &mut text).expect("writing to a Vec");
-    writeln!(text, "  report: {}", report_path.display()).expect("writing to a Vec");
+    writeln!(text, "  report: {}", options.shown(&report_path)).expect("writing to a Vec");
     for copy in &copies {
-        writeln!(text, "  recording: {}", copy.display()).expect("writing to a Vec");
+        writeln!(text, "  recording: {}", options.shown(copy)).expect("writing to a Vec");
     }
     let lost = calibration.lost_something();
     let paths: Vec<String> = calibration
@@ -577,9 +593,10 @@ pub const RUN_RECORD_VERSION: u32 = 1;
 /// The name of a run folder's record.
 pub const RUN_RECORD: &str = "run.json";
 
-/// `result` with its record written into its folder under `out`; a record
-/// that cannot be written fails the run.
-fn with_record(mut result: RunResult, out: &Path) -> RunResult {
+/// `result` with its record written into its folder under `out` (and the
+/// folder uploaded, when the outputs go to object storage); a record that
+/// cannot be written fails the run.
+fn with_record(mut result: RunResult, options: &BatchOptions) -> RunResult {
     let record = RunRecord {
         schema_version: RUN_RECORD_VERSION,
         row: result.row.clone(),
@@ -588,15 +605,52 @@ fn with_record(mut result: RunResult, out: &Path) -> RunResult {
     };
     let mut json = serde_json::to_string_pretty(&record).expect("records serialise");
     json.push('\n');
-    let path = out.join(&result.row.name).join(RUN_RECORD);
-    if let Err(error) = output::write_file(&path, json.as_bytes()) {
-        let error = RunError::Output(output::OutputError::Write(error));
+    let folder = options.out.join(&result.row.name);
+    let written = output::write_file(&folder.join(RUN_RECORD), json.as_bytes())
+        .map_err(output::OutputError::Write)
+        .and_then(|_| match &options.upload {
+            Some(upload) => upload_folder(&folder, &upload.child(&result.row.name)),
+            None => Ok(()),
+        });
+    for input in &result.row.inputs {
+        input::remote::forget(input);
+    }
+    if let Err(error) = written {
+        let error = RunError::Output(error);
         result.row.status = Status::Failed;
         result.row.note = Some(error.to_string());
         result.text.clear();
         result.error = Some(Arc::new(error));
     }
     result
+}
+
+/// Uploads the files of `folder` under `to`, each complete or absent, the
+/// run's record last (a run folder with its record is whole), and removes
+/// the local folder.
+pub fn upload_folder(folder: &Path, to: &Location) -> output::OutputResult<()> {
+    let mut files: Vec<PathBuf> = walkdir::WalkDir::new(folder)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file())
+        .map(|e| e.into_path())
+        .collect();
+    files.sort_by_key(|f| f.file_name().is_some_and(|n| n == RUN_RECORD));
+    for file in &files {
+        let relative = file.strip_prefix(folder).unwrap_or(file);
+        let target = to.child(&relative.to_string_lossy());
+        let upload_error = |source| {
+            output::OutputError::Write(output::WriteError::Io {
+                path: PathBuf::from(&target.url),
+                source,
+            })
+        };
+        let bytes = std::fs::read(file).map_err(upload_error)?;
+        target.put_atomic(bytes).map_err(upload_error)?;
+    }
+    let _ = std::fs::remove_dir_all(folder);
+    Ok(())
 }
 
 /// Runs every run of a batch in parallel; `done` is called as each
@@ -614,6 +668,10 @@ pub fn run_all(
         })
         .collect()
 }
+
+/// The files of a batch's summary (`fleet.md` and `trends.svg` only when
+/// runs name their robot).
+pub const SUMMARY_FILES: [&str; 4] = ["summary.json", "summary.md", "fleet.md", "trends.svg"];
 
 /// Writes the summary of a batch into the output folder: `summary.json`
 /// and `summary.md` (the runs by name, whatever order they ran in) and,
@@ -723,36 +781,19 @@ pub enum SummarizeError {
 pub fn read_run_records(folders: &[PathBuf]) -> Result<Vec<RunRecord>, SummarizeError> {
     let mut found: std::collections::BTreeMap<String, (PathBuf, RunRecord)> = Default::default();
     for folder in folders {
-        let io = |path: &Path| {
-            let path = path.to_path_buf();
-            move |source| SummarizeError::Io { path, source }
-        };
-        let mut records = Vec::new();
-        if folder.join(RUN_RECORD).is_file() {
-            records.push(folder.join(RUN_RECORD));
+        let records = if input::remote::is_remote(folder) {
+            remote_records(folder)?
         } else {
-            let mut entries: Vec<PathBuf> = std::fs::read_dir(folder)
-                .map_err(io(folder))?
-                .map(|e| e.map(|e| e.path()))
-                .collect::<Result<_, _>>()
-                .map_err(io(folder))?;
-            entries.sort();
-            records.extend(
-                entries
-                    .into_iter()
-                    .map(|e| e.join(RUN_RECORD))
-                    .filter(|r| r.is_file()),
-            );
-        }
+            local_records(folder)?
+        };
         if records.is_empty() {
             return Err(SummarizeError::NoRuns {
                 path: folder.clone(),
             });
         }
-        for path in records {
-            let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        for (path, bytes) in records {
             let record: RunRecord =
-                serde_json::from_str(&text).map_err(|e| SummarizeError::Record {
+                serde_json::from_slice(&bytes).map_err(|e| SummarizeError::Record {
                     path: path.clone(),
                     reason: e.to_string(),
                 })?;
@@ -779,6 +820,69 @@ pub fn read_run_records(folders: &[PathBuf]) -> Result<Vec<RunRecord>, Summarize
     Ok(found.into_values().map(|(_, record)| record).collect())
 }
 
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> SummarizeError {
+    let path = path.to_path_buf();
+    move |source| SummarizeError::Io { path, source }
+}
+
+/// The run records of a local folder: its own, or its run folders'.
+fn local_records(folder: &Path) -> Result<Vec<(PathBuf, Vec<u8>)>, SummarizeError> {
+    let mut paths = Vec::new();
+    if folder.join(RUN_RECORD).is_file() {
+        paths.push(folder.join(RUN_RECORD));
+    } else {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(folder)
+            .map_err(io_error(folder))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(io_error(folder))?;
+        entries.sort();
+        paths.extend(
+            entries
+                .into_iter()
+                .map(|e| e.join(RUN_RECORD))
+                .filter(|r| r.is_file()),
+        );
+    }
+    paths
+        .into_iter()
+        .map(|path| {
+            let bytes = std::fs::read(&path).map_err(io_error(&path))?;
+            Ok((path, bytes))
+        })
+        .collect()
+}
+
+/// The run records under a prefix in object storage: its own, or its run
+/// folders' (one level down).
+fn remote_records(prefix: &Path) -> Result<Vec<(PathBuf, Vec<u8>)>, SummarizeError> {
+    let base = format!("{}/", prefix.to_string_lossy().trim_end_matches('/'));
+    let location = Location::parse(&base).map_err(io_error(prefix))?;
+    let urls = location.list(&[RUN_RECORD]).map_err(io_error(prefix))?;
+    let own = format!("{base}{RUN_RECORD}");
+    let chosen: Vec<String> = if urls.contains(&own) {
+        vec![own]
+    } else {
+        urls.into_iter()
+            .filter(|u| {
+                u.strip_prefix(&base).is_some_and(|rest| {
+                    rest.matches('/').count() == 1 && rest.ends_with(&format!("/{RUN_RECORD}"))
+                })
+            })
+            .collect()
+    };
+    chosen
+        .into_iter()
+        .map(|url| {
+            let path = PathBuf::from(&url);
+            let bytes = Location::parse(&url)
+                .and_then(|l| l.get())
+                .map_err(io_error(&path))?;
+            Ok((path, bytes))
+        })
+        .collect()
+}
+
 /// The rows of an earlier summary: its `summary.json`, or a folder holding
 /// one (`check --baseline`).
 pub fn read_summary(path: &Path) -> Result<Vec<RunRow>, SummarizeError> {
@@ -787,16 +891,22 @@ pub fn read_summary(path: &Path) -> Result<Vec<RunRow>, SummarizeError> {
         schema_version: u32,
         runs: Vec<RunRow>,
     }
-    let file = if path.is_dir() {
-        path.join("summary.json")
-    } else {
+    let is_json = path.extension().is_some_and(|e| e == "json");
+    let file = if is_json {
         path.to_path_buf()
+    } else {
+        PathBuf::from(format!(
+            "{}/summary.json",
+            path.to_string_lossy().trim_end_matches('/')
+        ))
     };
-    let text = std::fs::read_to_string(&file).map_err(|source| SummarizeError::Io {
-        path: file.clone(),
-        source,
-    })?;
-    let summary: Summary = serde_json::from_str(&text).map_err(|e| SummarizeError::Record {
+    let bytes = if input::remote::is_remote(&file) {
+        Location::parse(&file.to_string_lossy()).and_then(|l| l.get())
+    } else {
+        std::fs::read(&file)
+    }
+    .map_err(io_error(&file))?;
+    let summary: Summary = serde_json::from_slice(&bytes).map_err(|e| SummarizeError::Record {
         path: file.clone(),
         reason: format!("not an umbmark summary: {e}"),
     })?;

@@ -138,7 +138,7 @@ pub fn raw_params(
         raw.add_metadata(summary.path.clone(), values);
     }
     if let Some(path) = robot_file {
-        let text = std::fs::read_to_string(path).map_err(|source| CalibrateError::RobotFile {
+        let text = input::read_text(path).map_err(|source| CalibrateError::RobotFile {
             path: path.to_path_buf(),
             source,
         })?;
@@ -218,6 +218,17 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
             }
         }
     })?;
+    let mut stats = stats;
+    stats.fetched = input::remote::fetched(&input.path);
+    if let Some(f) = stats.fetched {
+        log::info!(
+            "{}: fetched {} of {} bytes ({:.1}%)",
+            input.path.display(),
+            f.fetched_bytes,
+            f.size_bytes,
+            100.0 * f.fetched_bytes as f64 / f.size_bytes.max(1) as f64
+        );
+    }
     let (rest, clean) = cleaner.finish();
     for sample in rest {
         if !bumps {

@@ -14,7 +14,10 @@ use umbmark::{
     report::json::Report,
 };
 
-use super::{ExportArgs, OutArgs, Outcome, runs::InputArgs};
+use super::{
+    ExportArgs, OutArgs, Outcome,
+    runs::{InputArgs, Out},
+};
 
 /// `umbmark correct`.
 #[derive(Debug, Args)]
@@ -46,7 +49,7 @@ pub struct CorrectArgs {
 /// Runs `correct`: 0 when every copy is whole, 3 when an input was damaged
 /// or failed while others did not, 1 when all failed.
 pub fn run(args: &CorrectArgs) -> Result<Outcome> {
-    let text = std::fs::read_to_string(&args.calibration)
+    let text = umbmark::input::read_text(&args.calibration)
         .with_context(|| format!("cannot read {}", args.calibration.display()))?;
     let report: Report = serde_json::from_str(&text)
         .with_context(|| format!("{} is not an umbmark report", args.calibration.display()))?;
@@ -83,11 +86,13 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
     let mut all_inputs = inputs.clone();
     all_inputs.push(args.calibration.clone());
     let stems = batch::run_names(&inputs);
-    let results: Vec<Result<output::annotated::CorrectedCopy>> = inputs
+    let out = Out::of(&args.out.out)?;
+    let results: Vec<Result<(output::annotated::CorrectedCopy, String)>> = inputs
         .par_iter()
         .zip(&stems)
         .map(|(input, stem)| {
-            let destination = output::annotated::output_path(&args.out.out.join(stem), input);
+            let folder = out.local().join(stem);
+            let destination = output::annotated::output_path(&folder, input);
             output::annotated::write_corrected(
                 input,
                 output::annotated::CorrectionToApply {
@@ -101,17 +106,25 @@ pub fn run(args: &CorrectArgs) -> Result<Outcome> {
                 ExportOptions::from(&args.export),
             )
             .map_err(anyhow::Error::from)
+            .and_then(|copy| {
+                let shown = out.shown_path(&copy.path);
+                if let Some(upload) = &out.upload {
+                    batch::upload_folder(&folder, &upload.child(stem))?;
+                }
+                Ok((copy, shown))
+            })
         })
         .collect();
     let mut outcomes = Vec::new();
     for result in results {
         outcomes.push(match result {
-            Ok(output::annotated::CorrectedCopy {
-                path,
-                damage,
-                warnings,
-            }) => {
-                println!("{}", path.display());
+            Ok((
+                output::annotated::CorrectedCopy {
+                    damage, warnings, ..
+                },
+                shown,
+            )) => {
+                println!("{shown}");
                 for warning in warnings {
                     eprintln!("warning: {warning}");
                 }

@@ -93,8 +93,8 @@ pub fn run(cli: &Cli) -> Result<Outcome> {
 /// per subcommand that reads one: `[check]` (thresholds) and `[simulate]`
 /// (the simulator's parameters).
 fn config_table(path: &Path, name: &str) -> Result<Option<toml::Table>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = umbmark::input::read_text(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     let mut file: toml::Table = text
         .parse()
         .with_context(|| format!("{} is not valid TOML", path.display()))?;

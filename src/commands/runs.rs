@@ -14,6 +14,7 @@ use umbmark::{
     calibrate::CalibrateOptions,
     fleet::{ROBOT_ID_KEY, ROBOT_ID_RECORD, RobotIdOptions},
     input::SelectOptions,
+    input::remote::Location,
     output::annotated::ExportOptions,
 };
 
@@ -149,6 +150,7 @@ impl From<&RunArgs> for BatchOptions {
             report_only: args.report_only,
             controller_node: args.controller_node.clone(),
             robot_ids: RobotIdOptions::from(&args.fleet),
+            upload: None,
         }
     }
 }
@@ -157,9 +159,12 @@ impl From<&RunArgs> for BatchOptions {
 /// stderr is a terminal); prints each run's summary to stdout and writes
 /// the batch summary.
 pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunResult>> {
-    let options = BatchOptions::from(args);
+    let mut options = BatchOptions::from(args);
+    let out = Out::of(&args.out.out)?;
+    options.out = out.local().to_path_buf();
+    options.upload = out.upload.clone();
     if let Some(returns) = args.returns.as_ref().filter(|_| args.inputs.is_empty()) {
-        return run_returns(args, returns, &options);
+        return run_returns(args, returns, &options, &out);
     }
     let mut runs = batch::plan(&args.inputs, &args.bumps, args.group.as_deref())?;
     if let Some(shard) = args.shard {
@@ -218,7 +223,7 @@ pub(super) fn run_batch(args: &RunArgs, quiet: bool) -> Result<Vec<batch::RunRes
         )?;
         return Ok(results);
     }
-    write_summary(results, &args.out.out, &mut stdout)
+    write_summary(results, &out, &mut stdout)
 }
 
 /// Prints each run's summary on stdout, its error and warnings on stderr.
@@ -241,14 +246,79 @@ pub(super) fn print_results(
     Ok(())
 }
 
-/// Writes the batch summary and says where it is.
+/// Where a batch's outputs go: a local folder, or object storage through a
+/// local staging folder (removed when done).
+pub(super) struct Out {
+    /// Kept for as long as the outputs are written; removed with them.
+    _staging: Option<tempfile::TempDir>,
+    local: PathBuf,
+    /// The object-storage prefix, when the outputs go there.
+    pub upload: Option<Location>,
+}
+
+impl Out {
+    /// The outputs of `--out DIR_OR_PREFIX`.
+    pub fn of(out: &Path) -> Result<Self> {
+        if !umbmark::input::remote::is_remote(out) {
+            return Ok(Self {
+                _staging: None,
+                local: out.to_path_buf(),
+                upload: None,
+            });
+        }
+        let url = format!("{}/", out.to_string_lossy().trim_end_matches('/'));
+        let upload = Location::parse(&url).with_context(|| format!("--out {url}"))?;
+        let staging = tempfile::tempdir().context("cannot make a staging folder for --out")?;
+        Ok(Self {
+            local: staging.path().to_path_buf(),
+            _staging: Some(staging),
+            upload: Some(upload),
+        })
+    }
+
+    /// The local folder written to.
+    pub fn local(&self) -> &Path {
+        &self.local
+    }
+
+    /// How `file` of the output folder is named to people.
+    fn shown(&self, file: &str) -> String {
+        match &self.upload {
+            Some(upload) => upload.child(file).url,
+            None => self.local.join(file).display().to_string(),
+        }
+    }
+
+    /// How the output written at `path` (in the local folder) is named.
+    pub fn shown_path(&self, path: &Path) -> String {
+        match path.strip_prefix(&self.local) {
+            Ok(relative) if self.upload.is_some() => self.shown(&relative.to_string_lossy()),
+            _ => path.display().to_string(),
+        }
+    }
+}
+
+/// Writes the batch summary (uploading it when the outputs go to object
+/// storage) and says where it is.
 pub(super) fn write_summary(
     results: Vec<batch::RunResult>,
-    out: &Path,
+    out: &Out,
     stdout: &mut impl Write,
 ) -> Result<Vec<batch::RunResult>> {
-    batch::write_summary(results.iter().map(|r| &r.row), out)?;
-    writeln!(stdout, "summary: {}", out.join("summary.md").display())?;
+    batch::write_summary(results.iter().map(|r| &r.row), out.local())?;
+    if let Some(upload) = &out.upload {
+        for file in batch::SUMMARY_FILES {
+            let path = out.local().join(file);
+            if path.is_file() {
+                let bytes = std::fs::read(&path)?;
+                let target = upload.child(file);
+                target
+                    .put_atomic(bytes)
+                    .with_context(|| format!("cannot write {}", target.url))?;
+            }
+        }
+    }
+    writeln!(stdout, "summary: {}", out.shown("summary.md"))?;
     Ok(results)
 }
 
@@ -258,13 +328,14 @@ fn run_returns(
     args: &RunArgs,
     returns: &Path,
     options: &BatchOptions,
+    out: &Out,
 ) -> Result<Vec<batch::RunResult>> {
     let Some(robot_file) = &args.input.robot else {
         anyhow::bail!(
             "--returns without a recording needs --robot FILE (wheelbase_m, wheel_diameter_m, square_side_m)"
         );
     };
-    let text = std::fs::read_to_string(robot_file)
+    let text = umbmark::input::read_text(robot_file)
         .with_context(|| format!("cannot read {}", robot_file.display()))?;
     let mut raw = umbmark::config::RawParams::default();
     raw.add_toml(robot_file.clone(), &text)?;
@@ -279,7 +350,7 @@ fn run_returns(
     for line in &result.diagnostics {
         eprintln!("warning: {}: {line}", result.row.name);
     }
-    write_summary(vec![result], &args.out.out, &mut stdout)
+    write_summary(vec![result], out, &mut stdout)
 }
 
 pub(super) fn run_outcome(results: &[batch::RunResult]) -> Outcome {

@@ -12,7 +12,7 @@ use umbmark::batch;
 use super::{
     OutArgs, Outcome,
     check::{JudgeArgs, baseline, judge, thresholds},
-    runs::{print_results, run_outcome, write_summary},
+    runs::{Out, print_results, run_outcome, write_summary},
 };
 
 /// `umbmark summarize`.
@@ -38,7 +38,8 @@ pub fn run(args: &SummarizeArgs, quiet: bool) -> Result<Outcome> {
     let results = batch::summarize(&args.folders)?;
     let mut stdout = std::io::stdout().lock();
     print_results(&results, quiet, &mut stdout)?;
-    let results = write_summary(results, &args.out.out, &mut stdout)?;
+    let out = Out::of(&args.out.out)?;
+    let results = write_summary(results, &out, &mut stdout)?;
     if args.judge.is_given() {
         judge(&results, &args.judge, &thresholds, baseline.as_deref())
     } else {

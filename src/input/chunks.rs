@@ -12,7 +12,6 @@
 
 use std::{
     collections::{BTreeMap, HashMap},
-    fs::File,
     io::{Read, Seek, SeekFrom},
     ops::Range,
     path::Path,
@@ -24,6 +23,7 @@ use rayon::prelude::*;
 
 use super::{
     MessageError, ReadError,
+    file::RecordingFile,
     scan::{Flow, corrupt_chunk, decompress_chunk, visit_chunk_content},
 };
 use crate::samples::Sample;
@@ -152,8 +152,8 @@ pub(crate) fn plan<'a>(
         .iter()
         .filter_map(|(&id, channel)| slot(channel).map(|s| (id, s)))
         .collect();
-    let mut handle = File::open(file).ok()?;
-    let file_len = handle.metadata().ok()?.len();
+    let mut handle = RecordingFile::open(file).ok()?;
+    let file_len = handle.len().ok()?;
     let mut bytes_read = 0;
     // The records outside the chunks: from the header to the first chunk,
     // between chunks (after each one's message indexes), and after the last.
@@ -263,7 +263,7 @@ pub(crate) fn read_chunks<E: From<ReadError>>(
         path: plan.file.to_path_buf(),
         source,
     };
-    let mut handle = File::open(plan.file).map_err(io_error)?;
+    let mut handle = RecordingFile::open(plan.file).map_err(io_error)?;
     let window = (2 * rayon::current_num_threads()).max(2);
     let mut bytes_read = plan.bytes_read;
     let mut ready: Vec<DecodedChunk> = Vec::new();
@@ -277,6 +277,12 @@ pub(crate) fn read_chunks<E: From<ReadError>>(
             return Err(ReadError::Interrupted.into());
         }
         let mut raw = Vec::new();
+        let ranges: Vec<Range<u64>> = chunks
+            .into_iter()
+            .flatten()
+            .map(|c| c.offset..c.offset + c.length)
+            .collect();
+        handle.prefetch(&ranges).map_err(io_error)?;
         for chunk in chunks.into_iter().flatten() {
             let length = usize::try_from(chunk.length).unwrap_or(usize::MAX);
             let mut bytes = Vec::with_capacity(length);

@@ -93,6 +93,8 @@ pub struct SampleStats {
     pub wheel_source: Option<WheelSource>,
     /// For a TF ground truth: the links of the chain used.
     pub tf_chain: Vec<TfLink>,
+    /// For a recording in object storage, what its calibration fetched.
+    pub fetched: Option<super::remote::Fetched>,
 }
 
 enum Issue {

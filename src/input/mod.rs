@@ -12,9 +12,11 @@
 mod chunks;
 pub mod clean;
 mod decode;
+mod file;
 mod peek;
 mod protobuf;
 mod rank;
+pub mod remote;
 pub mod returns;
 pub mod ros2;
 mod scan;
@@ -29,6 +31,7 @@ pub use decode::{
     DecodeOptions, JOINT_TICKS_PER_REV, ODOM_FRAME, SampleDecoder, SampleStats, read_samples,
     read_samples_until,
 };
+pub use file::{read_small, read_text};
 pub use rank::{Candidate, Origin};
 pub use scan::Cut;
 pub use select::{

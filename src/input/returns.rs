@@ -83,10 +83,10 @@ pub fn read_returns(path: &Path) -> Result<Vec<MeasuredReturn>, ReturnsError> {
         path: path.to_path_buf(),
         reason,
     };
+    let bytes = super::read_small(path).map_err(|e| unreadable(e.to_string()))?;
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| unreadable(e.to_string()))?;
+        .from_reader(bytes.as_slice());
     let header: Vec<String> = reader
         .headers()
         .map_err(|e| unreadable(e.to_string()))?

@@ -10,7 +10,6 @@
 //! how the file ended.
 
 use std::{
-    fs::File,
     io::{Read, Seek, SeekFrom},
     path::Path,
 };
@@ -22,7 +21,7 @@ use mcap::{
     sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions},
 };
 
-use super::ReadError;
+use super::{ReadError, file::RecordingFile};
 
 /// Records larger than this are refused rather than buffered.
 const RECORD_LENGTH_LIMIT: usize = 1 << 32;
@@ -234,7 +233,7 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
     // make the reader reserve more.
     let length_limit = match &source {
         Source::Plain(file) => {
-            let file_len = file.metadata().map_err(io_error)?.len();
+            let file_len = file.len().map_err(io_error)?;
             RECORD_LENGTH_LIMIT.min(usize::try_from(file_len).unwrap_or(usize::MAX))
         }
         Source::Zstd(_) => RECORD_LENGTH_LIMIT,
@@ -341,8 +340,8 @@ pub(crate) fn scan_records_skipping<E: From<ReadError>>(
 /// compressed with zstd (rosbag2's `compression_mode: file`,
 /// `*.mcap.zstd`), decompressed as it streams.
 enum Source {
-    Plain(File),
-    Zstd(zstd::stream::read::Decoder<'static, std::io::BufReader<File>>),
+    Plain(RecordingFile),
+    Zstd(zstd::stream::read::Decoder<'static, std::io::BufReader<RecordingFile>>),
 }
 
 /// The magic number that starts a zstd frame.
@@ -350,7 +349,7 @@ const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
 
 impl Source {
     fn open(path: &Path) -> std::io::Result<Self> {
-        let mut file = File::open(path)?;
+        let mut file = RecordingFile::open_streaming(path)?;
         let mut magic = [0_u8; 4];
         let mut got = 0;
         while got < magic.len() {
@@ -379,7 +378,7 @@ impl Source {
 /// chunk, visits the complete records its partial data holds. Returns what
 /// happened, for the report.
 fn recover_tail<E: From<ReadError>>(
-    file: &mut File,
+    file: &mut RecordingFile,
     offset: u64,
     visit: &mut impl FnMut(Record<'_>) -> Result<Flow, E>,
 ) -> Result<String, E> {

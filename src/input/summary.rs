@@ -206,6 +206,10 @@ pub fn recording_files(path: &Path) -> Result<(Vec<PathBuf>, Option<BagInfo>)> {
 pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut found: Vec<PathBuf> = Vec::new();
     for path in paths {
+        if super::remote::is_remote(path) {
+            found.extend(find_remote(path)?);
+            continue;
+        }
         let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io {
             path: path.clone(),
             source,
@@ -238,6 +242,33 @@ pub fn find_recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     }
     let mut seen = BTreeSet::new();
     found.retain(|p| seen.insert(p.clone()));
+    Ok(found)
+}
+
+/// The recordings at a URL: the object itself when its name is a
+/// recording's, else the recordings under it as a prefix (`s3://bucket/bags/`).
+fn find_remote(url: &Path) -> Result<Vec<PathBuf>> {
+    if is_recording_file(url) {
+        return Ok(vec![url.to_path_buf()]);
+    }
+    let io = |source| ReadError::Io {
+        path: url.to_path_buf(),
+        source,
+    };
+    let text = url.to_string_lossy();
+    let prefix = format!("{}/", text.trim_end_matches('/'));
+    let location = super::remote::Location::parse(&prefix).map_err(io)?;
+    let found: Vec<PathBuf> = location
+        .list(&RECORDING_SUFFIXES)
+        .map_err(io)?
+        .into_iter()
+        .map(PathBuf::from)
+        .collect();
+    if found.is_empty() {
+        return Err(ReadError::NoRecordings {
+            path: url.to_path_buf(),
+        });
+    }
     Ok(found)
 }
 
@@ -404,8 +435,8 @@ struct IndexedFile {
 fn read_indexed(file: &Path) -> Option<IndexedFile> {
     use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
     use std::io::{Read, Seek, SeekFrom};
-    let mut handle = std::fs::File::open(file).ok()?;
-    let size = handle.metadata().ok()?.len();
+    let mut handle = super::file::RecordingFile::open(file).ok()?;
+    let size = handle.len().ok()?;
     let options = SummaryReaderOptions::default()
         .with_file_size(size)
         .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX));

@@ -112,6 +112,19 @@ pub struct SourceReport {
     /// For a TF ground truth: the links of the chain, `parent -> child`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub tf_chain: Vec<String>,
+    /// For a recording in object storage: the bytes fetched to calibrate
+    /// it, of the bytes in the object.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fetched: Option<Fetched>,
+}
+
+/// What was fetched of a recording in object storage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Fetched {
+    /// Bytes fetched.
+    pub fetched_bytes: u64,
+    /// Bytes in the object.
+    pub size_bytes: u64,
 }
 
 impl SourceReport {
@@ -134,6 +147,10 @@ impl SourceReport {
                 .map(|c| serde_name(&c.kind)),
             ground_truth_frame: stats.ground_truth_frame.clone(),
             tf_chain: stats.tf_chain.iter().map(ToString::to_string).collect(),
+            fetched: stats.fetched.map(|f| Fetched {
+                fetched_bytes: f.fetched_bytes,
+                size_bytes: f.size_bytes,
+            }),
         }
     }
 }
