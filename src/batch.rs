@@ -639,18 +639,26 @@ pub fn upload_folder(folder: &Path, to: &Location) -> output::OutputResult<()> {
     files.sort_by_key(|f| f.file_name().is_some_and(|n| n == RUN_RECORD));
     for file in &files {
         let relative = file.strip_prefix(folder).unwrap_or(file);
-        let target = to.child(&relative.to_string_lossy());
-        let upload_error = |source| {
+        let bytes = std::fs::read(file).map_err(|source| {
             output::OutputError::Write(output::WriteError::Io {
-                path: PathBuf::from(&target.url),
+                path: file.clone(),
                 source,
             })
-        };
-        let bytes = std::fs::read(file).map_err(upload_error)?;
-        target.put_atomic(bytes).map_err(upload_error)?;
+        })?;
+        upload_bytes(bytes, &to.child(&relative.to_string_lossy()))?;
     }
     let _ = std::fs::remove_dir_all(folder);
     Ok(())
+}
+
+/// Uploads `bytes` to `target`, complete or absent.
+fn upload_bytes(bytes: Vec<u8>, target: &Location) -> output::OutputResult<()> {
+    target.put_atomic(bytes).map_err(|source| {
+        output::OutputError::Write(output::WriteError::Io {
+            path: PathBuf::from(&target.url),
+            source,
+        })
+    })
 }
 
 /// Runs every run of a batch in parallel; `done` is called as each
@@ -669,16 +677,14 @@ pub fn run_all(
         .collect()
 }
 
-/// The files of a batch's summary (`fleet.md` and `trends.svg` only when
-/// runs name their robot).
-pub const SUMMARY_FILES: [&str; 4] = ["summary.json", "summary.md", "fleet.md", "trends.svg"];
-
 /// Writes the summary of a batch into the output folder: `summary.json`
 /// and `summary.md` (the runs by name, whatever order they ran in) and,
-/// when runs name their robot, `fleet.md` and `trends.svg`.
+/// when runs name their robot, `fleet.md` and `trends.svg`; each also to
+/// `upload` when the outputs go to object storage.
 pub fn write_summary<'a>(
     rows: impl IntoIterator<Item = &'a RunRow>,
     out: &Path,
+    upload: Option<&Location>,
 ) -> output::OutputResult<()> {
     let mut rows: Vec<&RunRow> = rows.into_iter().collect();
     rows.sort_by(|a, b| a.name.cmp(&b.name));
@@ -701,8 +707,11 @@ pub fn write_summary<'a>(
             files.push(("trends.svg", svg.into_bytes()));
         }
     }
-    for (name, bytes) in &files {
-        output::write_file(&out.join(name), bytes)?;
+    for (name, bytes) in files {
+        output::write_file(&out.join(name), &bytes)?;
+        if let Some(upload) = upload {
+            upload_bytes(bytes, &upload.child(name))?;
+        }
     }
     Ok(())
 }

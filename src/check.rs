@@ -542,6 +542,19 @@ impl Thresholds {
     }
 }
 
+/// What `value` does against `limit` on the side `bound` passes.
+fn against(value: f64, bound: Bound, limit: f64) -> Finding {
+    let within = match bound {
+        Bound::AtMost => value <= limit,
+        Bound::AtLeast => value >= limit,
+    };
+    if within {
+        Finding::Within { value }
+    } else {
+        Finding::Beyond { value }
+    }
+}
+
 /// The verdict of one threshold of a run; a figure the run cannot give
 /// fails it.
 fn verdict(
@@ -550,11 +563,9 @@ fn verdict(
     read: fn(&RunRow) -> Result<f64, String>,
     limit: f64,
 ) -> Verdict {
-    let finding = match (read(row), t.bound) {
-        (Err(reason), _) => Finding::Unavailable { reason },
-        (Ok(value), Bound::AtMost) if value <= limit => Finding::Within { value },
-        (Ok(value), Bound::AtLeast) if value >= limit => Finding::Within { value },
-        (Ok(value), _) => Finding::Beyond { value },
+    let finding = match read(row) {
+        Err(reason) => Finding::Unavailable { reason },
+        Ok(value) => against(value, t.bound, limit),
     };
     Verdict {
         run: row.name.clone(),
@@ -610,16 +621,11 @@ pub fn evaluate_drifts(drifts: &[Drift], thresholds: &Thresholds) -> Vec<Verdict
             continue;
         };
         for drift in drifts.iter().filter(|d| d.error == error) {
-            let value = drift.change().abs();
             verdicts.push(Verdict {
                 run: drift.robot_id.clone(),
                 threshold: Some(t),
                 limit,
-                finding: if value <= limit {
-                    Finding::Within { value }
-                } else {
-                    Finding::Beyond { value }
-                },
+                finding: against(drift.change().abs(), t.bound, limit),
                 counted: None,
                 drift: Some(drift.clone()),
             });

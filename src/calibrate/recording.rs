@@ -201,7 +201,7 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
     let decode = robot.decode_options(selection.tf_frames.as_ref());
     let mut drive = DriveData::default();
     let mut first_truth = None;
-    let stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
+    let mut stats = input::read_samples(&summary, &selection, &decode, |sample| match sample {
         Sample::Pose(pose) => {
             first_truth.get_or_insert(pose.pose_in_world);
             if !bumps {
@@ -218,7 +218,6 @@ pub fn read(input: &Input, options: &CalibrateOptions) -> Result<Recording> {
             }
         }
     })?;
-    let mut stats = stats;
     stats.fetched = input::remote::fetched(&input.path);
     if let Some(f) = stats.fetched {
         log::info!(

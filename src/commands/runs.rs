@@ -305,19 +305,11 @@ pub(super) fn write_summary(
     out: &Out,
     stdout: &mut impl Write,
 ) -> Result<Vec<batch::RunResult>> {
-    batch::write_summary(results.iter().map(|r| &r.row), out.local())?;
-    if let Some(upload) = &out.upload {
-        for file in batch::SUMMARY_FILES {
-            let path = out.local().join(file);
-            if path.is_file() {
-                let bytes = std::fs::read(&path)?;
-                let target = upload.child(file);
-                target
-                    .put_atomic(bytes)
-                    .with_context(|| format!("cannot write {}", target.url))?;
-            }
-        }
-    }
+    batch::write_summary(
+        results.iter().map(|r| &r.row),
+        out.local(),
+        out.upload.as_ref(),
+    )?;
     writeln!(stdout, "summary: {}", out.shown("summary.md"))?;
     Ok(results)
 }

@@ -118,28 +118,26 @@ impl Location {
     pub fn parse(url: &str) -> io::Result<Self> {
         let parsed = url::Url::parse(url).map_err(|e| invalid(url, e))?;
         let (scheme, path) = ObjectStoreScheme::parse(&parsed).map_err(|e| invalid(url, e))?;
+        // Each provider's builder, from the environment, with the retries.
+        macro_rules! from_env {
+            ($builder:ty) => {
+                Arc::new(
+                    <$builder>::from_env()
+                        .with_url(url)
+                        .with_retry(retry())
+                        .build()
+                        .map_err(|e| invalid(url, e))?,
+                )
+            };
+        }
         let store: Arc<dyn ObjectStore> = match scheme {
-            ObjectStoreScheme::AmazonS3 => Arc::new(
-                object_store::aws::AmazonS3Builder::from_env()
-                    .with_url(url)
-                    .with_retry(retry())
-                    .build()
-                    .map_err(|e| invalid(url, e))?,
-            ),
-            ObjectStoreScheme::GoogleCloudStorage => Arc::new(
-                object_store::gcp::GoogleCloudStorageBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry())
-                    .build()
-                    .map_err(|e| invalid(url, e))?,
-            ),
-            ObjectStoreScheme::MicrosoftAzure => Arc::new(
-                object_store::azure::MicrosoftAzureBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry())
-                    .build()
-                    .map_err(|e| invalid(url, e))?,
-            ),
+            ObjectStoreScheme::AmazonS3 => from_env!(object_store::aws::AmazonS3Builder),
+            ObjectStoreScheme::GoogleCloudStorage => {
+                from_env!(object_store::gcp::GoogleCloudStorageBuilder)
+            }
+            ObjectStoreScheme::MicrosoftAzure => {
+                from_env!(object_store::azure::MicrosoftAzureBuilder)
+            }
             ObjectStoreScheme::Http => {
                 let base = &parsed[..url::Position::BeforePath];
                 Arc::new(
@@ -242,7 +240,7 @@ fn unique() -> String {
 }
 
 /// What was fetched of an object.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Fetched {
     /// Bytes fetched (a byte fetched twice counts twice).
     pub fetched_bytes: u64,

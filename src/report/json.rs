@@ -115,16 +115,7 @@ pub struct SourceReport {
     /// For a recording in object storage: the bytes fetched to calibrate
     /// it, of the bytes in the object.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fetched: Option<Fetched>,
-}
-
-/// What was fetched of a recording in object storage.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Fetched {
-    /// Bytes fetched.
-    pub fetched_bytes: u64,
-    /// Bytes in the object.
-    pub size_bytes: u64,
+    pub fetched: Option<crate::input::remote::Fetched>,
 }
 
 impl SourceReport {
@@ -147,10 +138,7 @@ impl SourceReport {
                 .map(|c| serde_name(&c.kind)),
             ground_truth_frame: stats.ground_truth_frame.clone(),
             tf_chain: stats.tf_chain.iter().map(ToString::to_string).collect(),
-            fetched: stats.fetched.map(|f| Fetched {
-                fetched_bytes: f.fetched_bytes,
-                size_bytes: f.size_bytes,
-            }),
+            fetched: stats.fetched,
         }
     }
 }
